@@ -1,0 +1,127 @@
+"""The ``chop-drake`` command line.
+
+- ``chop-drake simulate CONFIG.yaml --out DIR``: one run, writes
+  ``DIR/metrics.json`` and ``DIR/log.npz``.
+- ``chop-drake reproduce --out DIR``: the paper scenario for the default
+  CHOC, the printed (``paper``) preset and RAC, with figures and a report.
+
+Exit codes: 0 ok; 1 the run stopped early (diverged, integrator failure);
+2 bad input (config, arguments, output folder); 130 interrupted.
+"""
+
+import argparse
+import sys
+
+from chop_drake.config import ConfigError, load_config
+from chop_drake.results import AtomicDir, OutputExistsError, write_run
+
+EXIT_OK = 0
+EXIT_STOPPED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def _exit_code(status):
+    if status == "ok":
+        return EXIT_OK
+    if status == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_STOPPED
+
+
+def cmd_simulate(args):
+    from chop_drake.simulation import simulate
+
+    config = load_config(path=args.config)
+    if args.duration is not None:
+        config.duration = args.duration
+    with AtomicDir(args.out, force=args.force) as tmp:
+        result = simulate(config, progress=not args.quiet)
+        metrics = write_run(tmp, result, config)
+    _print_summary(metrics)
+    if result.status != "ok":
+        print(
+            f"chop-drake: run stopped: {result.status} at t = "
+            f"{result.t_stop:.4f} s: {result.reason}",
+            file=sys.stderr,
+        )
+    return _exit_code(result.status)
+
+
+def _print_summary(metrics):
+    print(f"status: {metrics['status']}  t_stop: {metrics['t_stop']:.3f} s  "
+          f"wall: {metrics['wall_time_s']:.2f} s")
+    for w in metrics["windows"]:
+        err = w["max_abs_joint_error_rad"]
+        if err is None:
+            continue
+        print(f"  {w['t0']:6.1f}-{w['t1']:6.1f} s: max |joint error| = "
+              f"{max(err):.3e} rad")
+    print(f"  tau in [{metrics['tau_min']:.4f}, {metrics['tau_max']:.4f}]")
+
+
+def cmd_reproduce(args):
+    from chop_drake.reproduce import reproduce
+
+    return reproduce(
+        args.out, force=args.force, duration=args.duration,
+        quiet=args.quiet,
+    )
+
+
+def cmd_bench(args):
+    from chop_drake.bench import main as bench_main
+
+    return bench_main(args)
+
+
+def make_parser():
+    parser = argparse.ArgumentParser(
+        prog="chop-drake",
+        description="CHOC on Drake: simulate, reproduce the paper, bench.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="run one config")
+    sim.add_argument("config", help="YAML config file (see config.py)")
+    sim.add_argument("--out", required=True, help="output folder")
+    sim.add_argument("--force", action="store_true",
+                     help="replace a non-empty output folder")
+    sim.add_argument("--duration", type=float, default=None,
+                     help="override the config's duration (s)")
+    sim.add_argument("--quiet", action="store_true", help="no progress")
+    sim.set_defaults(func=cmd_simulate)
+
+    rep = sub.add_parser("reproduce", help="the paper's figures and claims")
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument("--force", action="store_true",
+                     help="replace a non-empty output folder")
+    rep.add_argument("--duration", type=float, default=None,
+                     help="shorter horizon for a quick look (s)")
+    rep.add_argument("--quiet", action="store_true", help="no progress")
+    rep.set_defaults(func=cmd_reproduce)
+
+    bench = sub.add_parser("bench", help="speed benchmark")
+    bench.add_argument("--repeat", type=int, default=3)
+    bench.add_argument("--out", default=None, help="write JSON here")
+    bench.add_argument("--quick", action="store_true",
+                       help="short scenarios only")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv=None):
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, OutputExistsError) as e:
+        print(f"chop-drake: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("chop-drake: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Controllers that fill the diagram's controller slot (CHOC and RAC)."""

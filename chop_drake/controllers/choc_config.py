@@ -1,0 +1,124 @@
+"""CHOC options: the paper's gains and every reading of NOTES.md as a field.
+
+Two presets (:func:`preset`):
+
+- ``default``: the repaired CHOC (see README, "Where we depart from the
+  paper"); the field defaults below.
+- ``paper``: the algorithm as printed (Section III, Section IV-A values),
+  with the readings the derivation supports where the text contradicts
+  itself (1/(2 varsigma) in eq 35, 1/(2 rho^2) in eq 36, R(mu - varrho) in
+  eq 23).
+"""
+
+import dataclasses
+
+PRESETS = ("default", "paper")
+
+
+@dataclasses.dataclass
+class ChocConfig:
+    """Gains, bounds and options of the CHOC controller (Section III)."""
+
+    # default | paper: which preset this config started from (informative;
+    # apply a preset with chop_drake.controllers.choc_config.preset()).
+    preset: str = "default"
+    # K1 of eq 7 (diagonal). The paper: 10. Repair "k1": 1 (K1 = 10 closes
+    # a fast loop through psi_ref_dot that fails when sampled).
+    K1: list[float] = dataclasses.field(default_factory=lambda: [1.0] * 3)
+    # K2 of eq 7 (diagonal).
+    K2: list[float] = dataclasses.field(default_factory=lambda: [10.0] * 3)
+    # K3 of eq 10 (diagonal).
+    K3: list[float] = dataclasses.field(default_factory=lambda: [10.0] * 3)
+    # K4 of eq 10 (diagonal).
+    K4: list[float] = dataclasses.field(default_factory=lambda: [10.0] * 3)
+    # Theta (diagonal, 6): state weight of the cost (eq 20). The paper: I.
+    # Repair "bryson": 1/(1e-3 rad)^2 on e_delta, 1/(0.1 rad/s)^2 on e_psi.
+    theta: list[float] = dataclasses.field(
+        default_factory=lambda: [1.0e6] * 3 + [1.0e2] * 3
+    )
+    # R (diagonal, 6): input weight of eq 21. The paper: I. Repair
+    # "bryson": 1/varsigma^2 = 64.
+    R: list[float] = dataclasses.field(default_factory=lambda: [64.0] * 6)
+    # rho: disturbance attenuation level. The paper: 0.5 (below gamma*,
+    # infeasible). Repair "rho": about 2 gamma* (see gamma_star()).
+    rho: float = 20.0
+    # alpha: learning rate of eq 39. The paper: 100.
+    alpha: float = 100.0
+    # nu1, nu2: bounds of the optimal inputs (Remark 3). The paper's values.
+    nu1: float = -0.1
+    nu2: float = 0.15
+    # Remark 3 band on tau_a: paper ([chi - nu tanh(1)]) | exact
+    # ([chi - nu], so tau_a + tau_star never leaves [chi1, chi2]).
+    tau_a_band: str = "exact"
+    # NOTES item 1 / eq 35: gain inside tanh, varsigma (eq 28, derived) |
+    # rho (eq 35 as printed).
+    tanh_gain: str = "varsigma"
+    # NOTES item 2 / eq 36: d_hat = K^T V_Z / (2 rho^2) (stationarity,
+    # "rho_squared") | / (2 rho) (as printed, "rho").
+    d_gain: str = "rho_squared"
+    # NOTES item 3 / eq 23: the cost F(mu) integrated from eq 22
+    # ("integral", R(mu - varrho)) | eq 23 as printed ("printed",
+    # R(mu - varsigma)).
+    cost_form: str = "integral"
+    # NOTES item 8: recentre the cost so that mu = 0 at Z = 0 (true) | the
+    # paper's mu = varrho at V_Z = 0 (false).
+    recenter: bool = True
+    # NOTES item 4 / eq 10: F_psi(e_delta, e_psi) read as "literal" (plant
+    # drift at the error state, gravity included) | "no_gravity" | "pd"
+    # (F_bar_psi = -K3 e_delta - K4 e_delta_dot only).
+    fpsi: str = "pd"
+    # Input matrix of eqs 28/35: "paper" diag(I, H^-1) | "coupled" (adds the
+    # -K4 path by which psi* enters e_psi_dot through -K4 e_delta_dot).
+    input_matrix: str = "coupled"
+    # NOTES item 5: how psi_ref and psi_ref_dot are formed. "filter": psi_ref
+    # is the state of a first-order command filter (time constant
+    # psi_filter_tau) | "algebraic": e_psi solved from eq 7 and psi_ref_dot
+    # from the nominal error dynamics | "ddot_ref": psi_ref_dot ~
+    # delta_ref_ddot.
+    psi_ref_mode: str = "algebraic"
+    # Time constant of the command filter (s), psi_ref_mode: filter.
+    psi_filter_tau: float = 0.005
+    # Learning law: "paper" (eq 39, normalized gradient with the
+    # concurrent-learning stack) | "gauss_newton" (eq 39's residual,
+    # minimised by a Gauss-Newton step over the extrapolation states).
+    learning: str = "gauss_newton"
+    # Concurrent-learning stack: "recorded" (P points recorded along the
+    # trajectory, eq 39) | "extrapolation" (fixed states around Z = 0,
+    # Bellman-error extrapolation) | "none".
+    stack: str = "extrapolation"
+    # Maximum stack size P (<= 21, the rank condition of eq 39).
+    stack_size: int = 21
+    # recorded stack: the points are "frozen" (Psi, kappa as recorded) |
+    # "recomputed" (at the recorded states with the current weights).
+    stack_points: str = "recomputed"
+    # recorded stack: period (s) of the event that considers a new point.
+    record_period: float = 0.05
+    # Extrapolation states: scale of e_delta (rad) and e_psi (rad/s).
+    extrapolation_scale: list[float] = dataclasses.field(
+        default_factory=lambda: [1.0e-3, 0.1]
+    )
+    # Regularisation of the Gauss-Newton normal matrix (relative).
+    gn_regularization: float = 1.0e-6
+
+
+def preset(name):
+    """The ChocConfig of a preset: ``default`` or ``paper``."""
+    if name == "default":
+        return ChocConfig()
+    if name == "paper":
+        return ChocConfig(
+            preset="paper",
+            K1=[10.0] * 3,
+            theta=[1.0] * 6,
+            R=[1.0] * 6,
+            rho=0.5,
+            tau_a_band="paper",
+            recenter=False,
+            fpsi="literal",
+            input_matrix="paper",
+            psi_ref_mode="algebraic",
+            learning="paper",
+            stack="recorded",
+            stack_points="frozen",
+        )
+    raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")

@@ -1,0 +1,164 @@
+"""The baseline robust adaptive controller (RAC) of Section IV.
+
+tau = f_hat(z) + K6 s - v,  v = -K7 sgn(s),  s = e_dot + K5 e,
+with e = delta_ref - delta. f_hat approximates
+f(z) = H (delta_ref_ddot + K5 e_dot) + C (delta_ref_dot + K5 e) + G + F
+by a Gaussian RBF network, f_hat_j = W_j^T phi(z), whose weights W (n_c x 3)
+are the continuous state. The paper does not state the weight law; this is
+the classic one (Lewis et al.; J. Liu's RBF robot control) with
+e-modification:
+
+    W_dot = Gamma phi(z) s^T - k_e Gamma ||s|| W.
+
+z = [e, e_dot, delta_ref, delta_ref_dot, delta_ref_ddot] (15), each entry
+divided by ``input_scale`` so that the centres, spread uniformly over
+[-1, 1] per input (J. Liu's layout: centre k has every coordinate equal to
+the k-th level), cover the operating range; width ``width``.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+# Order of the RBF inputs.
+_NUM_INPUTS = 15
+
+
+@dataclasses.dataclass
+class RacConfig:
+    """Gains of the RAC baseline (the paper's K5, K6, K7; our network)."""
+
+    # K5 (diagonal): sliding-surface slope (1/s).
+    K5: list[float] = dataclasses.field(default_factory=lambda: [10.0] * 3)
+    # K6 (diagonal): sliding-surface gain (N*m*s/rad).
+    K6: list[float] = dataclasses.field(default_factory=lambda: [10.0] * 3)
+    # K7: robust switching gain (N*m).
+    K7: float = 0.2
+    # Number of Gaussian centres (levels on [-1, 1] per input).
+    num_centers: int = 7
+    # Gaussian width b in exp(-||z - c||^2 / (2 b^2)), in normalized units.
+    width: float = 1.0
+    # Adaptation gain Gamma.
+    gamma: float = 20.0
+    # e-modification gain k_e.
+    e_modification: float = 0.05
+    # sign (the paper's sgn(s)) | tanh (tanh(s / switching_width)).
+    switching: str = "sign"
+    # Boundary-layer width for switching: tanh (rad/s).
+    switching_width: float = 0.01
+    # Normalisation of [e, e_dot, d_ref, d_ref_dot, d_ref_ddot] (3 each).
+    input_scale: list[float] = dataclasses.field(
+        default_factory=lambda: [0.1, 0.5, 1.0, 0.5, 0.5]
+    )
+
+
+class RacController(LeafSystem):
+    """RAC with its RBF weights as continuous state.
+
+    .. pydrake_system::
+
+        name: RacController
+        input_ports:
+        - state
+        - delta_ref
+        - delta_ref_dot
+        - delta_ref_ddot
+        output_ports:
+        - tau
+        - weights
+    """
+
+    def __init__(self, config=None):
+        """
+        Args:
+            config: a :class:`RacConfig` (defaults when None).
+        """
+        super().__init__()
+        self._config = config = config or RacConfig()
+        self._K5 = np.asarray(config.K5, dtype=float)
+        self._K6 = np.asarray(config.K6, dtype=float)
+        n = config.num_centers
+        self._centers = np.repeat(
+            np.linspace(-1.0, 1.0, n)[:, None], _NUM_INPUTS, axis=1
+        )
+        self._inv_scale = 1.0 / np.repeat(
+            np.asarray(config.input_scale, dtype=float), 3
+        )
+        self._num_weights = n * 3
+        self._state = self.DeclareVectorInputPort(name="state", size=6)
+        self._ref = self.DeclareVectorInputPort(name="delta_ref", size=3)
+        self._ref_dot = self.DeclareVectorInputPort(
+            name="delta_ref_dot", size=3
+        )
+        self._ref_ddot = self.DeclareVectorInputPort(
+            name="delta_ref_ddot", size=3
+        )
+        self._w_index = self.DeclareContinuousState(self._num_weights)
+        self.DeclareVectorOutputPort(
+            name="tau", size=3, calc=self.CalcTorque
+        )
+        self.DeclareVectorOutputPort(
+            name="weights", size=self._num_weights, calc=self.CalcWeights
+        )
+
+    def features(self, context):
+        """(phi (n_c), s (3), W (n_c x 3)) at ``context``."""
+        x = self._state.Eval(context)
+        r = self._ref.Eval(context)
+        rd = self._ref_dot.Eval(context)
+        rdd = self._ref_ddot.Eval(context)
+        e = r - x[:3]
+        ed = rd - x[3:]
+        s = ed + self._K5 * e
+        z = np.concatenate([e, ed, r, rd, rdd]) * self._inv_scale
+        d2 = ((z[None, :] - self._centers) ** 2).sum(axis=1)
+        phi = np.exp(-d2 / (2.0 * self._config.width**2))
+        w = context.get_continuous_state_vector().CopyToVector()
+        return phi, s, w.reshape(-1, 3)
+
+    def _switch(self, s):
+        if self._config.switching == "tanh":
+            return np.tanh(s / self._config.switching_width)
+        return np.sign(s)
+
+    def CalcTorque(self, context, output):
+        phi, s, W = self.features(context)
+        tau = W.T @ phi + self._K6 * s + self._config.K7 * self._switch(s)
+        output.SetFromVector(tau)
+
+    def CalcWeights(self, context, output):
+        output.SetFromVector(
+            context.get_continuous_state_vector().CopyToVector()
+        )
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        phi, s, W = self.features(context)
+        c = self._config
+        wdot = c.gamma * np.outer(phi, s) - (
+            c.e_modification * c.gamma * np.linalg.norm(s) * W
+        )
+        derivatives.get_mutable_vector().SetFromVector(wdot.ravel())
+
+
+def add_rac(builder, config, state_port, traj_source):
+    """Adds RAC to the controller slot; see diagram.build_diagram."""
+    from chop_drake.diagram import ControllerPorts
+
+    if config.variant != "continuous":
+        raise ValueError("RAC supports variant 'continuous' only (for now)")
+    rac = builder.AddSystem(RacController(config.rac))
+    rac.set_name("rac")
+    builder.Connect(state_port, rac.GetInputPort("state"))
+    for name in ("delta_ref", "delta_ref_dot", "delta_ref_ddot"):
+        builder.Connect(
+            traj_source.GetOutputPort(name), rac.GetInputPort(name)
+        )
+    return ControllerPorts(
+        tau_cmd=rac.GetOutputPort("tau"),
+        logs={"weights": rac.GetOutputPort("weights")},
+        systems={"rac": rac},
+    )
+
+
+__all__ = ["RacConfig", "RacController", "add_rac"]

@@ -1,0 +1,51 @@
+"""Asymmetric input saturation: eq 4 and Remark 3, with Drake's Saturation.
+
+The CHOC torque is tau = tau_a + tau_star (eq 9). Remark 3 bounds tau_a to a
+band so that, with tau_star inside [nu1, nu2], tau stays inside
+[chi1, chi2]; the physical clip to [chi1, chi2] (eq 4) is kept as well,
+because transients can still leave the band (NOTES.md, "The tanh(1) margin
+is not enough").
+"""
+
+import numpy as np
+from pydrake.systems.primitives import Adder, Saturation
+
+# The band of Remark 3, as printed: [chi1 - nu1 tanh(1), chi2 - nu2 tanh(1)].
+BAND_PAPER = "paper"
+# The band that makes tau_a + tau_star in [chi1, chi2] exact whenever
+# tau_star is in [nu1, nu2]: [chi1 - nu1, chi2 - nu2].
+BAND_EXACT = "exact"
+BANDS = (BAND_PAPER, BAND_EXACT)
+
+
+def tau_a_band(chi1, chi2, nu1, nu2, band=BAND_EXACT):
+    """The (lower, upper) limits on each tau_a_i (N*m)."""
+    if band == BAND_PAPER:
+        return chi1 - nu1 * np.tanh(1.0), chi2 - nu2 * np.tanh(1.0)
+    if band == BAND_EXACT:
+        return chi1 - nu1, chi2 - nu2
+    raise ValueError(f"tau_a band must be one of {BANDS}, got {band!r}")
+
+
+def make_physical_saturation(builder, chi1, chi2, n=3):
+    """Adds the actuator clip of eq 4: every tau_i to [chi1, chi2]."""
+    sat = builder.AddSystem(
+        Saturation(np.full(n, float(chi1)), np.full(n, float(chi2)))
+    )
+    sat.set_name("torque_limits")
+    return sat
+
+
+def add_choc_torque_path(builder, tau_a_port, tau_star_port, lower, upper,
+                         n=3):
+    """tau_a -> band Saturation -> + tau_star. Returns the sum's output."""
+    band = builder.AddSystem(
+        Saturation(np.full(n, float(lower)), np.full(n, float(upper)))
+    )
+    band.set_name("tau_a_band")
+    adder = builder.AddSystem(Adder(2, n))
+    adder.set_name("tau_sum")
+    builder.Connect(tau_a_port, band.get_input_port(0))
+    builder.Connect(band.get_output_port(0), adder.get_input_port(0))
+    builder.Connect(tau_star_port, adder.get_input_port(1))
+    return adder.get_output_port(0)

@@ -1,0 +1,168 @@
+"""Diagram assembly: ``build_diagram(config)`` and ``simulate(config)``.
+
+The block diagram (Fig. 1 of the paper)::
+
+    IKTrajectorySource --delta_ref...--> controller --tau_cmd--> torque_limits
+          ^                                  ^                      |
+          |                                  |                     tau
+          |                                state                    v
+          |                                  +------------------ plant
+    DisturbanceSource --------------------tau_d---------------------^
+
+The controller slot holds CHOC (feedforward + critic + Remark-3 band) or RAC,
+in the continuous or the zoh variant; everything else is shared.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from chop_drake.controllers.saturation import make_physical_saturation
+from chop_drake.disturbance import DisturbanceSource
+from chop_drake.model import PAPER_PARAMS
+from chop_drake.plant import ScorbotPlant
+from chop_drake.trajectory import CircleTrajectory, IKTrajectorySource
+
+
+@dataclasses.dataclass
+class ControllerPorts:
+    """What a controller factory adds to the builder."""
+
+    # The commanded torque, before the physical clip (N*m).
+    tau_cmd: object
+    # Extra output ports to log, by log name (e.g. tau_star, weights).
+    logs: dict
+    # The controller's systems, by name (for tests and notebooks).
+    systems: dict
+
+
+@dataclasses.dataclass
+class DiagramHandles:
+    """The diagram and the named parts a caller may need."""
+
+    diagram: object
+    plant: object
+    trajectory: object
+    controller: ControllerPorts
+    disturbance: object
+    loggers: dict
+
+
+def make_trajectory(config):
+    """The CircleTrajectory of ``config.trajectory``."""
+    t = config.trajectory
+    return CircleTrajectory(
+        center=t.center, radius=t.radius,
+        angular_frequency=t.angular_frequency,
+    )
+
+
+def make_plant(config, params=PAPER_PARAMS):
+    """The plant named by ``config.plant.model``, with the load change."""
+    change = config.parameter_change
+    if config.plant.model == "analytic":
+        return ScorbotPlant(
+            params=params,
+            coulomb_epsilon=config.plant.coulomb_epsilon,
+            parameter_change_time=None if change is None else change.time,
+            parameter_change_factor=1.0 if change is None else change.factor,
+            initial_state=config.plant.initial_state,
+        )
+    if config.plant.model == "multibody":
+        from chop_drake.multibody import MultibodyScorbotPlant
+
+        if change is not None:
+            raise ValueError(
+                "plant.model 'multibody' does not support parameter_change "
+                "(MultibodyPlant parameters cannot be changed by an event); "
+                "set parameter_change: null or use plant.model: analytic"
+            )
+        return MultibodyScorbotPlant(
+            params=params,
+            coulomb_epsilon=config.plant.coulomb_epsilon,
+            initial_state=config.plant.initial_state,
+        )
+    raise ValueError(
+        f"plant.model must be 'analytic' or 'multibody', got "
+        f"{config.plant.model!r}"
+    )
+
+
+def _add_controller(builder, config, state_port, traj_source):
+    if config.controller == "choc":
+        from chop_drake.controllers.choc import add_choc
+
+        return add_choc(builder, config, state_port, traj_source)
+    if config.controller == "rac":
+        from chop_drake.controllers.rac import add_rac
+
+        return add_rac(builder, config, state_port, traj_source)
+    raise ValueError(
+        f"controller must be 'choc' or 'rac', got {config.controller!r}"
+    )
+
+
+def build_diagram(config):
+    """Builds the closed loop of ``config``; returns DiagramHandles."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(make_plant(config))
+    plant.set_name("plant")
+    traj = builder.AddSystem(
+        IKTrajectorySource(
+            make_trajectory(config), elbow=config.trajectory.elbow
+        )
+    )
+    traj.set_name("trajectory")
+    state_port = plant.GetOutputPort("state")
+    ctrl = _add_controller(builder, config, state_port, traj)
+    limits = make_physical_saturation(builder, config.chi1, config.chi2)
+    builder.Connect(ctrl.tau_cmd, limits.get_input_port(0))
+    builder.Connect(limits.get_output_port(0), plant.GetInputPort("tau"))
+    disturbance = None
+    if config.disturbance.kind != "none":
+        disturbance = builder.AddSystem(DisturbanceSource(config.disturbance))
+        disturbance.set_name("disturbance")
+        builder.Connect(
+            disturbance.GetOutputPort("tau_d"), plant.GetInputPort("tau_d")
+        )
+    period = config.log_period
+    logs = {
+        "state": state_port,
+        "delta_ref": traj.GetOutputPort("delta_ref"),
+        "delta_ref_dot": traj.GetOutputPort("delta_ref_dot"),
+        "p_desired": traj.GetOutputPort("p_desired"),
+        "tau": limits.get_output_port(0),
+        "tau_cmd": ctrl.tau_cmd,
+    }
+    if disturbance is not None:
+        logs["tau_d"] = disturbance.GetOutputPort("tau_d")
+    logs.update(ctrl.logs)
+    loggers = {}
+    for name, port in logs.items():
+        logger = LogVectorOutput(port, builder, period)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+    diagram = builder.Build()
+    diagram.set_name("chop_drake")
+    return DiagramHandles(
+        diagram=diagram, plant=plant, trajectory=traj, controller=ctrl,
+        disturbance=disturbance, loggers=loggers,
+    )
+
+
+def collect_log(handles, context):
+    """The logged signals as arrays with time along the first axis."""
+    out = {}
+    t = None
+    for name, logger in handles.loggers.items():
+        log = logger.FindLog(context)
+        if t is None:
+            t = np.array(log.sample_times())
+        out[name] = np.array(log.data()).T
+    out["t"] = t
+    state = out.pop("state")
+    out["delta"] = state[:, :3]
+    out["psi"] = state[:, 3:]
+    return out

@@ -1,0 +1,158 @@
+"""Tracking metrics of a logged run, as reported in ``metrics.json``."""
+
+import numpy as np
+
+from chop_drake.model import PAPER_PARAMS
+
+# Weights count as settled when they stay within this fraction of their
+# final value (final = last sample of the segment).
+SETTLE_FRACTION = 0.05
+
+
+def forward_kinematics_rows(delta, p=PAPER_PARAMS):
+    """Eq 52 applied to each row of ``delta`` (N x 3); returns N x 3."""
+    d1, d2, d3 = delta[:, 0], delta[:, 1], delta[:, 2]
+    reach = p.l3 * np.cos(d3) + p.l2 * np.cos(d2) + p.le
+    return np.stack(
+        [
+            reach * np.cos(d1),
+            reach * np.sin(d1),
+            p.l3 * np.sin(d3) + p.l2 * np.sin(d2) + p.l1,
+        ],
+        axis=1,
+    )
+
+
+def settle_time(t, w, t0, t1, fraction=SETTLE_FRACTION):
+    """First time in [t0, t1] after which w stays near its value at t1.
+
+    "Near" is ||w(t) - w(t1)|| <= fraction * max(||w(t1)||, 1e-12). Returns
+    the time relative to t0, or None when the segment is empty.
+    """
+    mask = (t >= t0) & (t <= t1)
+    if not mask.any():
+        return None
+    ts, ws = t[mask], w[mask]
+    final = ws[-1]
+    tol = fraction * max(np.linalg.norm(final), 1e-12)
+    far = np.linalg.norm(ws - final, axis=1) > tol
+    if not far.any():
+        return 0.0
+    last_far = np.nonzero(far)[0][-1]
+    if last_far + 1 >= len(ts):
+        return float(ts[-1] - t0)
+    return float(ts[last_far + 1] - t0)
+
+
+def compute_metrics(log, windows, change_time=None):
+    """Per-window errors, torque ranges and weight settling of a log.
+
+    Args:
+        log: dict from :func:`chop_drake.diagram.collect_log` (needs t,
+            delta, delta_ref, p_desired, tau; optional tau_star, weights).
+        windows: [[t0, t1], ...] (s).
+        change_time: the load-change time (s), or None.
+    """
+    t = log["t"]
+    joint_err = log["delta"] - log["delta_ref"]
+    p = forward_kinematics_rows(log["delta"])
+    ws_err = p - log["p_desired"]
+    out = {"windows": []}
+    for t0, t1 in windows:
+        mask = (t >= t0) & (t <= t1)
+        entry = {"t0": float(t0), "t1": float(t1)}
+        if mask.any():
+            entry["max_abs_joint_error_rad"] = (
+                np.abs(joint_err[mask]).max(axis=0).tolist()
+            )
+            entry["max_abs_workspace_error_m"] = (
+                np.abs(ws_err[mask]).max(axis=0).tolist()
+            )
+        else:
+            entry["max_abs_joint_error_rad"] = None
+            entry["max_abs_workspace_error_m"] = None
+        out["windows"].append(entry)
+    out["max_abs_joint_error_rad_overall"] = (
+        np.abs(joint_err).max(axis=0).tolist()
+    )
+    out["initial_joint_error_rad"] = np.abs(joint_err[0]).tolist()
+    out["tau_min"] = float(log["tau"].min())
+    out["tau_max"] = float(log["tau"].max())
+    out["tau_cmd_min"] = float(log["tau_cmd"].min())
+    out["tau_cmd_max"] = float(log["tau_cmd"].max())
+    if "tau_star" in log:
+        out["tau_star_min"] = float(log["tau_star"].min())
+        out["tau_star_max"] = float(log["tau_star"].max())
+    if "weights" in log:
+        w = log["weights"]
+        end = change_time if change_time is not None else t[-1]
+        out["weights_settle_time_s"] = settle_time(t, w, t[0], end)
+        out["weights_settle_definition"] = (
+            f"first time after which ||W(t) - W(t_end)|| <= "
+            f"{SETTLE_FRACTION:g} ||W(t_end)|| up to t_end (the load-change "
+            "time, or the end of the run)"
+        )
+        if change_time is not None and t[-1] > change_time:
+            out["weights_resettle_time_s"] = settle_time(
+                t, w, change_time, t[-1]
+            )
+        out["final_weights"] = w[-1].tolist()
+    return out
+
+
+def claims_check(metrics, nu1, nu2, chi1, chi2):
+    """The paper's claims (Section IV-A) against the measured metrics."""
+    limits = [1.2e-3, 4e-3, 1.2e-3]
+    ws_limits = [0.6e-3, 0.45e-3, 0.6e-3]
+    rows = []
+    for entry, limit in zip(metrics["windows"], limits):
+        err = entry["max_abs_joint_error_rad"]
+        if err is None:
+            continue
+        value = max(err)
+        rows.append({
+            "claim": (
+                f"joint error <= {limit:g} rad over "
+                f"{entry['t0']:g}-{entry['t1']:g} s"
+            ),
+            "value": value,
+            "pass": bool(value <= limit),
+        })
+    first = metrics["windows"][0]
+    if first["max_abs_workspace_error_m"] is not None:
+        for axis, value, limit in zip(
+            "xyz", first["max_abs_workspace_error_m"], ws_limits
+        ):
+            rows.append({
+                "claim": (
+                    f"workspace {axis} error < {limit * 1e3:g} mm over "
+                    f"{first['t0']:g}-{first['t1']:g} s"
+                ),
+                "value": value,
+                "pass": bool(value < limit),
+            })
+    rows.append({
+        "claim": f"applied torque inside [{chi1:g}, {chi2:g}] N*m",
+        "value": [metrics["tau_min"], metrics["tau_max"]],
+        "pass": bool(
+            metrics["tau_min"] >= chi1 - 1e-12
+            and metrics["tau_max"] <= chi2 + 1e-12
+        ),
+    })
+    if "tau_star_min" in metrics:
+        rows.append({
+            "claim": f"tau_star inside [{nu1:g}, {nu2:g}] N*m",
+            "value": [metrics["tau_star_min"], metrics["tau_star_max"]],
+            "pass": bool(
+                metrics["tau_star_min"] >= nu1 - 1e-12
+                and metrics["tau_star_max"] <= nu2 + 1e-12
+            ),
+        })
+    if metrics.get("weights_settle_time_s") is not None:
+        value = metrics["weights_settle_time_s"]
+        rows.append({
+            "claim": "critic weights settle within about 10 s",
+            "value": value,
+            "pass": bool(value <= 12.0),
+        })
+    return rows

@@ -1,0 +1,113 @@
+"""Writing run results so that nothing half-written ever looks whole.
+
+Every output folder is first written as a sibling temporary folder, then
+moved into place with one ``os.replace``; ``metrics.json`` and ``log.npz``
+of one run therefore always belong together. An existing non-empty folder is
+only replaced when ``force`` is set.
+"""
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+
+from chop_drake.config import Config
+
+LOG_KEYS = (
+    "t", "delta", "delta_ref", "psi", "tau", "tau_star", "p", "p_desired",
+    "weights",
+)
+
+
+class OutputExistsError(FileExistsError):
+    """The output folder exists, is not empty, and --force was not given."""
+
+
+def check_output_dir(out, force=False):
+    """Raises OutputExistsError before a run if ``out`` would be clobbered."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputExistsError(f"{out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise OutputExistsError(
+            f"output folder {out} is not empty; pass --force to replace it"
+        )
+
+
+def config_as_dict(config):
+    """The config echoed back as plain data (via YAML, so it reloads)."""
+    import yaml
+
+    return yaml.safe_load(yaml_dump_typed(config, schema=Config))
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serializable: {type(x)}")
+
+
+class AtomicDir:
+    """Context manager: a temporary folder that replaces ``out`` on success.
+
+    On an exception the temporary folder is removed and ``out`` is untouched.
+    """
+
+    def __init__(self, out, force=False):
+        self.out = Path(out)
+        self.force = force
+        self.tmp = None
+
+    def __enter__(self):
+        check_output_dir(self.out, self.force)
+        parent = self.out.resolve().parent
+        parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(
+            tempfile.mkdtemp(prefix=f".{self.out.name}.tmp-", dir=parent)
+        )
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            return False
+        old = None
+        if self.out.exists():
+            old = self.out.with_name(f".{self.out.name}.old-{os.getpid()}")
+            os.replace(self.out, old)
+        os.replace(self.tmp, self.out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return False
+
+
+def write_run(folder, result, config, extra=None):
+    """Writes metrics.json and log.npz of one run into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    from chop_drake.metrics import forward_kinematics_rows
+
+    log = dict(result.log)
+    log["p"] = forward_kinematics_rows(log["delta"])
+    arrays = {k: np.asarray(v) for k, v in log.items()}
+    np.savez_compressed(folder / "log.npz", **arrays)
+    metrics = dict(result.metrics)
+    metrics.update({
+        "status": result.status,
+        "t_stop": result.t_stop,
+        "reason": result.reason,
+        "wall_time_s": result.wall_time_s,
+        "stats": result.stats,
+        "config": config_as_dict(config),
+    })
+    if extra:
+        metrics.update(extra)
+    with open(folder / "metrics.json", "w") as f:
+        json.dump(metrics, f, indent=2, sort_keys=True, default=_json_default)
+    return metrics

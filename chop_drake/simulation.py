@@ -1,0 +1,144 @@
+"""``simulate(config)``: run the diagram under a Drake integrator.
+
+A run ends with one of these statuses:
+
+- ``ok``: reached ``config.duration``;
+- ``diverged``: a non-finite state, or a critic-weight norm above
+  ``config.max_weight_norm``; the run stops at that step;
+- ``integrator_failure``: Drake's integrator raised (e.g. step size below
+  its minimum);
+- ``interrupted``: SIGINT (Ctrl-C) during the run.
+
+In every case the log up to ``t_stop`` is kept.
+"""
+
+import dataclasses
+import signal
+import sys
+import time
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from chop_drake.diagram import build_diagram, collect_log
+from chop_drake.metrics import compute_metrics
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    """What one run produced."""
+
+    # "ok" | "diverged" | "integrator_failure" | "interrupted".
+    status: str
+    # Simulated time at which the run ended (s).
+    t_stop: float
+    # Human-readable cause for a status other than ok.
+    reason: str
+    # Logged signals, time along the first axis.
+    log: dict
+    # compute_metrics(...) of the log.
+    metrics: dict
+    # Wall time of the simulation itself (s).
+    wall_time_s: float
+    # Integrator statistics.
+    stats: dict
+
+
+class _Monitor:
+    def __init__(self, handles, config, progress):
+        self.handles = handles
+        self.config = config
+        self.progress = progress
+        self.reason = ""
+        self.status = "ok"
+        self.interrupted = False
+        self._next_report = 0.0
+        self._critic = handles.controller.systems.get("critic")
+
+    def __call__(self, root_context):
+        t = root_context.get_time()
+        x = root_context.get_continuous_state_vector().CopyToVector()
+        if self.interrupted:
+            self.status = "interrupted"
+            self.reason = f"SIGINT received at t = {t:.4f} s"
+            return EventStatus.ReachedTermination(None, self.reason)
+        if not np.all(np.isfinite(x)):
+            self.status = "diverged"
+            self.reason = f"non-finite state at t = {t:.4f} s"
+            return EventStatus.ReachedTermination(None, self.reason)
+        if self._critic is not None:
+            ctx = self._critic.GetMyContextFromRoot(root_context)
+            w = self._critic.get_weights(ctx)
+            norm = float(np.linalg.norm(w))
+            if not np.isfinite(norm) or norm > self.config.max_weight_norm:
+                self.status = "diverged"
+                self.reason = (
+                    f"critic weight norm {norm:.3g} exceeds max_weight_norm "
+                    f"= {self.config.max_weight_norm:g} at t = {t:.4f} s"
+                )
+                return EventStatus.ReachedTermination(None, self.reason)
+        if self.progress and t >= self._next_report:
+            sys.stderr.write(
+                f"\r  t = {t:7.2f} / {self.config.duration:g} s"
+            )
+            sys.stderr.flush()
+            self._next_report = t + max(self.config.duration / 50.0, 0.1)
+        return EventStatus.Succeeded()
+
+
+def make_simulator(handles, config):
+    """A Simulator of the diagram with ``config.simulator`` applied."""
+    simulator = Simulator(handles.diagram)
+    ApplySimulatorConfig(config.simulator, simulator)
+    return simulator
+
+
+def simulate(config, progress=False, handles=None):
+    """Simulates ``config``; returns a SimulationResult (never raises on
+    divergence, integrator failure or SIGINT: see the module docstring)."""
+    if handles is None:
+        handles = build_diagram(config)
+    simulator = make_simulator(handles, config)
+    monitor = _Monitor(handles, config, progress)
+    simulator.set_monitor(monitor)
+    context = simulator.get_mutable_context()
+
+    def on_sigint(signum, frame):
+        monitor.interrupted = True
+
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:  # Not the main thread.
+        previous = None
+    start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(config.duration)
+    except RuntimeError as e:
+        monitor.status = "integrator_failure"
+        monitor.reason = f"{e}".splitlines()[0]
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    wall = time.perf_counter() - start
+    if progress:
+        sys.stderr.write("\n")
+    t_stop = context.get_time()
+    log = collect_log(handles, context)
+    change = config.parameter_change
+    metrics = compute_metrics(
+        log, config.windows, None if change is None else change.time
+    )
+    integrator = simulator.get_integrator()
+    stats = {
+        "integrator_steps": int(integrator.get_num_steps_taken()),
+        "derivative_evaluations": int(
+            integrator.get_num_derivative_evaluations()
+        ),
+    }
+    return SimulationResult(
+        status=monitor.status, t_stop=float(t_stop), reason=monitor.reason,
+        log=log, metrics=metrics, wall_time_s=wall, stats=stats,
+    )

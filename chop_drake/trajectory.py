@@ -1,0 +1,318 @@
+"""The paper's reference trajectory (eq 57) and its joint-space source.
+
+``CircleTrajectory`` gives P(t) and its derivatives analytically;
+``IKTrajectorySource`` maps them to joint space with the analytic inverse
+kinematics and Jacobian solves of :mod:`chop_drake.kinematics`.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
+from pydrake.systems.primitives import Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from chop_drake.kinematics import (
+    UnreachableTargetError,
+    inverse_kinematics,
+    joint_acceleration,
+    joint_velocity,
+)
+from chop_drake.model import PAPER_PARAMS
+
+__all__ = [
+    "CircleTrajectory",
+    "IKTrajectorySource",
+    "UnreachableTargetError",
+    "check_reachable",
+    "joint_reference",
+    "make_spline_trajectory_source",
+]
+
+PAPER_CENTER = (0.36, 0.0, 0.4)
+PAPER_RADIUS = 0.05
+PAPER_ANGULAR_FREQUENCY = 0.08 * np.pi
+PAPER_INITIAL_STATE = (0.01, 0.01, 0.01)
+
+
+class CircleTrajectory:
+    """Horizontal circle of eq 57: P(t) = c + r [sin(w t), cos(w t), 0].
+
+    The defaults are the paper's: c = [0.36, 0, 0.4] m, r = 0.05 m and
+    w = 0.08 pi rad/s (period 25 s).
+    """
+
+    def __init__(
+        self,
+        center=PAPER_CENTER,
+        radius=PAPER_RADIUS,
+        angular_frequency=PAPER_ANGULAR_FREQUENCY,
+    ):
+        """
+        Args:
+            center: circle centre c (m), 3 entries.
+            radius: circle radius r (m).
+            angular_frequency: w (rad/s).
+        """
+        self.center = np.array(center, dtype=float).reshape(3)
+        self.radius = float(radius)
+        self.angular_frequency = float(angular_frequency)
+
+    def __repr__(self):
+        return (
+            f"CircleTrajectory(center={self.center.tolist()},"
+            f" radius={self.radius}, angular_frequency="
+            f"{self.angular_frequency})"
+        )
+
+    def position(self, t):
+        """P(t) (m)."""
+        wt = self.angular_frequency * t
+        return self.center + self.radius * np.array(
+            [np.sin(wt), np.cos(wt), 0.0]
+        )
+
+    def velocity(self, t):
+        """P_dot(t) (m/s)."""
+        w = self.angular_frequency
+        return self.radius * w * np.array([np.cos(w * t), -np.sin(w * t), 0.0])
+
+    def acceleration(self, t):
+        """P_ddot(t) (m/s^2)."""
+        w = self.angular_frequency
+        return (
+            -self.radius * w * w * np.array([np.sin(w * t), np.cos(w * t), 0.0])
+        )
+
+
+def joint_reference(traj, t, params=PAPER_PARAMS, elbow="up", margin=0.0):
+    """(delta, delta_dot, delta_ddot, P) at time ``t`` by analytic IK.
+
+    ``traj`` is any object with ``position``, ``velocity`` and
+    ``acceleration`` methods of time (e.g. :class:`CircleTrajectory`).
+
+    Raises:
+        UnreachableTargetError: P(t) is out of reach (names P and t).
+        SingularConfigurationError: the Jacobian is singular at delta(t).
+    """
+    pos = traj.position(t)
+    q = inverse_kinematics(pos, params, elbow=elbow, margin=margin, t=t)
+    qd = joint_velocity(q, traj.velocity(t), params)
+    qdd = joint_acceleration(q, qd, traj.acceleration(t), params)
+    return q, qd, qdd, pos
+
+
+def check_reachable(
+    traj,
+    t0=0.0,
+    t1=120.0,
+    dt=0.01,
+    params=PAPER_PARAMS,
+    elbow="up",
+    margin=0.0,
+):
+    """Samples ``traj`` on [t0, t1] every ``dt`` through the IK.
+
+    Returns:
+        (times, deltas): the sample times (N,) and joint angles (N, 3).
+
+    Raises:
+        UnreachableTargetError: at the FIRST unreachable sample, naming its
+            time and point.
+    """
+    n = int(np.floor((t1 - t0) / dt + 1e-9)) + 1
+    times = t0 + dt * np.arange(n)
+    if times[-1] < t1 - 1e-12:
+        times = np.append(times, t1)
+    deltas = np.empty((len(times), 3))
+    for i, t in enumerate(times):
+        deltas[i] = inverse_kinematics(
+            traj.position(t), params, elbow=elbow, margin=margin, t=t
+        )
+    return times, deltas
+
+
+class IKTrajectorySource(LeafSystem):
+    """Joint-space reference from a Cartesian trajectory by analytic IK.
+
+    At the context time t it evaluates P(t), P_dot(t), P_ddot(t) of the
+    trajectory and outputs delta(t) = IK(P(t)) and the Jacobian solves
+    delta_dot = J^-1 P_dot, delta_ddot = J^-1 (P_ddot - J_dot delta_dot).
+    All four outputs share one time-keyed cache entry, so evaluating them
+    at one time costs a single IK.
+
+    .. pydrake_system::
+
+        name: IKTrajectorySource
+        output_ports:
+        - delta_ref
+        - delta_ref_dot
+        - delta_ref_ddot
+        - p_desired
+
+    An unreachable P(t) raises UnreachableTargetError on evaluation.
+    """
+
+    def __init__(
+        self, trajectory=None, params=PAPER_PARAMS, elbow="up", margin=0.0
+    ):
+        """
+        Args:
+            trajectory: object with ``position(t)``, ``velocity(t)`` and
+                ``acceleration(t)`` (m, m/s, m/s^2); defaults to the paper's
+                :class:`CircleTrajectory`.
+            params: ScorbotParams (link lengths used by the IK).
+            elbow: IK branch, ``"up"`` (default, delta_2 > delta_3) or
+                ``"down"``.
+            margin: workspace margin (m) passed to the IK.
+        """
+        super().__init__()
+        self._trajectory = (
+            CircleTrajectory() if trajectory is None else trajectory
+        )
+        self._params = params
+        self._elbow = elbow
+        self._margin = margin
+        self._reference_cache = self.DeclareCacheEntry(
+            description="joint reference (delta, delta_dot, delta_ddot, P)",
+            value_producer=ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((4, 3))).Clone,
+                calc=self._CalcReference,
+            ),
+            prerequisites_of_calc={self.time_ticket()},
+        )
+        prerequisites = {self._reference_cache.ticket()}
+        self._delta_ref_port = self.DeclareVectorOutputPort(
+            name="delta_ref",
+            size=3,
+            calc=self.CalcDeltaRef,
+            prerequisites_of_calc=prerequisites,
+        )
+        self._delta_ref_dot_port = self.DeclareVectorOutputPort(
+            name="delta_ref_dot",
+            size=3,
+            calc=self.CalcDeltaRefDot,
+            prerequisites_of_calc=prerequisites,
+        )
+        self._delta_ref_ddot_port = self.DeclareVectorOutputPort(
+            name="delta_ref_ddot",
+            size=3,
+            calc=self.CalcDeltaRefDdot,
+            prerequisites_of_calc=prerequisites,
+        )
+        self._p_desired_port = self.DeclareVectorOutputPort(
+            name="p_desired",
+            size=3,
+            calc=self.CalcPDesired,
+            prerequisites_of_calc=prerequisites,
+        )
+
+    def get_delta_ref_output_port(self):
+        return self._delta_ref_port
+
+    def get_delta_ref_dot_output_port(self):
+        return self._delta_ref_dot_port
+
+    def get_delta_ref_ddot_output_port(self):
+        return self._delta_ref_ddot_port
+
+    def get_p_desired_output_port(self):
+        return self._p_desired_port
+
+    def _CalcReference(self, context, abstract_value):  # noqa: N802
+        rows = joint_reference(
+            self._trajectory,
+            context.get_time(),
+            self._params,
+            elbow=self._elbow,
+            margin=self._margin,
+        )
+        abstract_value.set_value(np.array(rows))
+
+    def _reference(self, context):
+        return self._reference_cache.Eval(context)
+
+    def CalcDeltaRef(self, context, output):  # noqa: N802
+        output.SetFromVector(self._reference(context)[0])
+
+    def CalcDeltaRefDot(self, context, output):  # noqa: N802
+        output.SetFromVector(self._reference(context)[1])
+
+    def CalcDeltaRefDdot(self, context, output):  # noqa: N802
+        output.SetFromVector(self._reference(context)[2])
+
+    def CalcPDesired(self, context, output):  # noqa: N802
+        output.SetFromVector(self._reference(context)[3])
+
+
+def make_spline_trajectory_source(
+    trajectory=None,
+    params=PAPER_PARAMS,
+    elbow="up",
+    t0=0.0,
+    t1=120.0,
+    dt=0.01,
+    margin=0.0,
+):
+    """A precomputed alternative to :class:`IKTrajectorySource`.
+
+    Samples the analytic IK (delta, delta_dot) and (P, P_dot) every ``dt``
+    on [t0, t1], fits a cubic Hermite PiecewisePolynomial and serves it
+    with Drake's TrajectorySource (output_derivative_order=2), demultiplexed
+    into the same four named ports. Measured against the analytic source on
+    the paper's circle over 120 s (20000 random times): with dt = 10 ms the
+    max errors are 4e-14 rad (delta), 1e-11 rad/s, 1.2e-8 rad/s^2, with
+    dt = 1 ms 1e-15 rad, 2e-12 rad/s, 6e-9 rad/s^2 (round-off bound).
+    Evaluating all four ports costs about 10 us against about 60 us for
+    the Python IK source; building takes about 1.3 s (dt = 10 ms) or 10 s
+    (dt = 1 ms) for 120 s. The output is only meaningful on [t0, t1]:
+    beyond it TrajectorySource holds the end value with zero derivatives.
+
+    Args:
+        trajectory: Cartesian trajectory (default: the paper's circle).
+        params: ScorbotParams used by the IK.
+        elbow: IK branch, ``"up"`` (default) or ``"down"``.
+        t0: start time (s).
+        t1: end time (s).
+        dt: sampling step (s) of the spline knots.
+        margin: workspace margin (m) passed to the IK.
+
+    Returns:
+        A Diagram named ``SplineTrajectorySource`` with output ports
+        ``delta_ref``, ``delta_ref_dot``, ``delta_ref_ddot``, ``p_desired``.
+
+    Raises:
+        UnreachableTargetError: at the first unreachable knot time.
+    """
+    trajectory = CircleTrajectory() if trajectory is None else trajectory
+    n = max(int(round((t1 - t0) / dt)), 1)
+    times = np.linspace(t0, t1, n + 1)
+    values = np.empty((6, n + 1))
+    slopes = np.empty((6, n + 1))
+    for i, t in enumerate(times):
+        q, qd, _, pos = joint_reference(
+            trajectory, t, params, elbow=elbow, margin=margin
+        )
+        values[:, i] = np.concatenate([q, pos])
+        slopes[:, i] = np.concatenate([qd, trajectory.velocity(t)])
+    spline = PiecewisePolynomial.CubicHermite(times, values, slopes)
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem(
+        "trajectory_source", TrajectorySource(spline, output_derivative_order=2)
+    )
+    demux = builder.AddNamedSystem("demux", Demultiplexer(18, 3))
+    builder.Connect(source.get_output_port(), demux.get_input_port())
+    # Stacked output: [delta, P, delta_dot, P_dot, delta_ddot, P_ddot].
+    for index, name in (
+        (0, "delta_ref"),
+        (2, "delta_ref_dot"),
+        (4, "delta_ref_ddot"),
+        (1, "p_desired"),
+    ):
+        builder.ExportOutput(demux.get_output_port(index), name)
+    diagram = builder.Build()
+    diagram.set_name("SplineTrajectorySource")
+    return diagram

@@ -1,0 +1,156 @@
+"""Checks a Config before anything is simulated.
+
+Each failure raises :class:`chop_drake.config.ConfigError` with a message
+that names the field, the value and the rule.
+"""
+
+import math
+
+import numpy as np
+
+from chop_drake.config import ConfigError
+from chop_drake.controllers.saturation import BANDS, tau_a_band
+from chop_drake.disturbance import KINDS
+
+
+def _fail(field, value, rule):
+    raise ConfigError(f"{field} = {value!r}: {rule}")
+
+
+def _positive(field, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value)
+            and value > 0):
+        _fail(field, value, "must be a finite number > 0")
+
+
+def _vector(field, value, n):
+    if len(value) != n or not all(math.isfinite(x) for x in value):
+        _fail(field, value, f"must be {n} finite numbers")
+
+
+def _choice(field, value, choices):
+    if value not in choices:
+        _fail(field, value, f"must be one of {list(choices)}")
+
+
+def validate_config(config):
+    """Raises ConfigError on the first impossible setting of ``config``."""
+    _positive("duration", config.duration)
+    _choice("controller", config.controller, ("choc", "rac"))
+    _choice("variant", config.variant, ("continuous", "zoh"))
+    _positive("sample_period", config.sample_period)
+    if config.sample_period > config.duration:
+        _fail("sample_period", config.sample_period,
+              f"must be <= duration ({config.duration})")
+    _positive("log_period", config.log_period)
+    if not (config.chi1 < 0.0 < config.chi2):
+        _fail("chi1, chi2", (config.chi1, config.chi2),
+              "need chi1 < 0 < chi2")
+    _validate_trajectory(config)
+    _validate_plant(config)
+    _validate_disturbance(config.disturbance)
+    if config.parameter_change is not None:
+        change = config.parameter_change
+        _positive("parameter_change.factor", change.factor)
+        if not (math.isfinite(change.time) and change.time >= 0.0):
+            _fail("parameter_change.time", change.time, "must be >= 0")
+    _validate_choc(config)
+    _validate_initial_weights(config.initial_weights)
+    for i, w in enumerate(config.windows):
+        if len(w) != 2 or not w[0] < w[1]:
+            _fail(f"windows[{i}]", w, "must be [t0, t1] with t0 < t1")
+    _positive("max_weight_norm", config.max_weight_norm)
+    sim = config.simulator
+    _positive("simulator.max_step_size", sim.max_step_size)
+    if sim.use_error_control:
+        _positive("simulator.accuracy", sim.accuracy)
+
+
+def _validate_trajectory(config):
+    t = config.trajectory
+    _vector("trajectory.center", t.center, 3)
+    _positive("trajectory.radius", t.radius)
+    _positive("trajectory.angular_frequency", t.angular_frequency)
+    _choice("trajectory.elbow", t.elbow, ("up", "down"))
+    from chop_drake.diagram import make_trajectory
+    from chop_drake.kinematics import UnreachableTargetError
+    from chop_drake.trajectory import check_reachable
+
+    traj = make_trajectory(config)
+    # One revolution covers the whole circle; sample it finely.
+    period = 2.0 * math.pi / t.angular_frequency
+    t1 = min(config.duration, period)
+    try:
+        check_reachable(traj, 0.0, t1, min(t1 / 400.0, 0.05), elbow=t.elbow)
+    except UnreachableTargetError as e:
+        raise ConfigError(f"trajectory: {e}") from None
+
+
+def _validate_plant(config):
+    p = config.plant
+    _choice("plant.model", p.model, ("analytic", "multibody"))
+    if not (math.isfinite(p.coulomb_epsilon) and p.coulomb_epsilon >= 0):
+        _fail("plant.coulomb_epsilon", p.coulomb_epsilon, "must be >= 0")
+    _vector("plant.initial_state", p.initial_state, 6)
+    if p.model == "multibody" and config.parameter_change is not None:
+        _fail("plant.model", p.model,
+              "'multibody' does not support parameter_change; set "
+              "parameter_change: null")
+
+
+def _validate_disturbance(d):
+    _choice("disturbance.kind", d.kind, KINDS)
+    if d.kind == "none":
+        return
+    _vector("disturbance.amplitude", d.amplitude, 3)
+    if d.kind == "sine":
+        _vector("disturbance.frequency", d.frequency, 3)
+        _vector("disturbance.phase", d.phase, 3)
+        if min(d.frequency) < 0:
+            _fail("disturbance.frequency", d.frequency, "must be >= 0")
+    if d.kind == "random":
+        _positive("disturbance.bandwidth", d.bandwidth)
+        if min(d.amplitude) < 0:
+            _fail("disturbance.amplitude", d.amplitude,
+                  "is a standard deviation for kind random: must be >= 0")
+    if d.kind == "step" and not d.step_time >= 0:
+        _fail("disturbance.step_time", d.step_time, "must be >= 0")
+
+
+def _validate_choc(config):
+    c = config.choc
+    if not (config.chi1 < c.nu1 < c.nu2 < config.chi2):
+        _fail("choc.nu1, choc.nu2", (c.nu1, c.nu2),
+              f"need chi1 ({config.chi1}) < nu1 < nu2 < chi2 "
+              f"({config.chi2})")
+    if not (c.nu1 < 0.0 < c.nu2):
+        _fail("choc.nu1, choc.nu2", (c.nu1, c.nu2), "need nu1 < 0 < nu2")
+    _choice("choc.tau_a_band", c.tau_a_band, BANDS)
+    lo, hi = tau_a_band(config.chi1, config.chi2, c.nu1, c.nu2,
+                        c.tau_a_band)
+    if not lo < hi:
+        _fail("choc.tau_a_band", c.tau_a_band,
+              f"the Remark 3 band [{lo:g}, {hi:g}] is empty")
+    for name in ("K1", "K2", "K3", "K4"):
+        value = getattr(c, name)
+        _vector(f"choc.{name}", value, 3)
+        if min(value) <= 0:
+            _fail(f"choc.{name}", value,
+                  "must be positive definite (all diagonal entries > 0)")
+    for name, n in (("theta", 6), ("R", 6)):
+        value = getattr(c, name)
+        _vector(f"choc.{name}", value, n)
+        if min(value) <= 0:
+            _fail(f"choc.{name}", value,
+                  "must be positive definite (all diagonal entries > 0)")
+    _positive("choc.rho", c.rho)
+    _positive("choc.alpha", c.alpha)
+
+
+def _validate_initial_weights(w):
+    if isinstance(w, str):
+        _choice("initial_weights", w, ("zero", "riccati"))
+        return
+    if len(w) != 21 or not np.all(np.isfinite(w)):
+        _fail("initial_weights", w,
+              "must be 'zero', 'riccati' or a list of 21 finite numbers")

@@ -1,0 +1,1 @@
+"""Robot model files (URDF) shipped inside the package as chop_drake.models."""
