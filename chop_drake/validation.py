@@ -143,7 +143,8 @@ def _validate_choc(config):
         if min(value) <= 0:
             _fail(f"choc.{name}", value,
                   "must be positive definite (all diagonal entries > 0)")
-    _positive("choc.rho", c.rho)
+    if c.rho is not None:
+        _positive("choc.rho", c.rho)
     _positive("choc.alpha", c.alpha)
 
 

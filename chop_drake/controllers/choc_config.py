@@ -11,6 +11,7 @@ Two presets (:func:`preset`):
 """
 
 import dataclasses
+import typing
 
 PRESETS = ("default", "paper")
 
@@ -40,10 +41,12 @@ class ChocConfig:
     # "bryson": 1/varsigma^2 = 64.
     R: list[float] = dataclasses.field(default_factory=lambda: [64.0] * 6)
     # rho: disturbance attenuation level. The paper: 0.5 (below gamma*,
-    # infeasible). Repair "rho": about 2 gamma* (see gamma_star()).
-    rho: float = 20.0
-    # alpha: learning rate of eq 39. The paper: 100.
-    alpha: float = 100.0
+    # infeasible). null = repair "rho": 2 gamma* of the linearized game at
+    # delta(0) (see chop_drake.controllers.riccati.gamma_star).
+    rho: typing.Optional[float] = None
+    # alpha: learning rate. Eq 39 (learning: paper): the paper's 100.
+    # Gauss-Newton (learning: gauss_newton): the rate (1/s) of the step.
+    alpha: float = 5.0
     # nu1, nu2: bounds of the optimal inputs (Remark 3). The paper's values.
     nu1: float = -0.1
     nu2: float = 0.15
@@ -70,33 +73,34 @@ class ChocConfig:
     # Input matrix of eqs 28/35: "paper" diag(I, H^-1) | "coupled" (adds the
     # -K4 path by which psi* enters e_psi_dot through -K4 e_delta_dot).
     input_matrix: str = "coupled"
-    # NOTES item 5: how psi_ref and psi_ref_dot are formed. "filter": psi_ref
-    # is the state of a first-order command filter (time constant
-    # psi_filter_tau) | "algebraic": e_psi solved from eq 7 and psi_ref_dot
-    # from the nominal error dynamics | "ddot_ref": psi_ref_dot ~
-    # delta_ref_ddot.
-    psi_ref_mode: str = "algebraic"
-    # Time constant of the command filter (s), psi_ref_mode: filter.
-    psi_filter_tau: float = 0.005
+    # NOTES item 5 / eqs 7, 10: e_psi is solved from eq 7 (it depends on
+    # psi* itself; Newton's method) and psi_ref_dot is formed as
+    # "nominal": from the designed acceleration of tau_a (tau* then enters
+    # e_psi_dot through H^-1/(1+K1), which the input matrix accounts for) |
+    # "exact": tau_a += K1 tau* so that tau* enters through H^-1 as eq 11
+    # prints | "ddot_ref": psi_ref_dot ~ delta_ref_ddot.
+    psi_ref_dot: str = "nominal"
+    # Include d/dt psi* (chain rule through Z and the weights) in
+    # psi_ref_dot.
+    psi_star_dot: bool = True
     # Learning law: "paper" (eq 39, normalized gradient with the
     # concurrent-learning stack) | "gauss_newton" (eq 39's residual,
-    # minimised by a Gauss-Newton step over the extrapolation states).
+    # minimised by a Gauss-Newton step over extrapolation states) | "off".
     learning: str = "gauss_newton"
-    # Concurrent-learning stack: "recorded" (P points recorded along the
-    # trajectory, eq 39) | "extrapolation" (fixed states around Z = 0,
-    # Bellman-error extrapolation) | "none".
-    stack: str = "extrapolation"
+    # Concurrent-learning stack of learning: paper: "recorded" (P points
+    # recorded along the trajectory, eq 39) | "none". The Gauss-Newton
+    # learner always uses its fixed extrapolation states around Z = 0.
+    stack: str = "recorded"
     # Maximum stack size P (<= 21, the rank condition of eq 39).
     stack_size: int = 21
     # recorded stack: the points are "frozen" (Psi, kappa as recorded) |
     # "recomputed" (at the recorded states with the current weights).
     stack_points: str = "recomputed"
     # recorded stack: period (s) of the event that considers a new point.
-    record_period: float = 0.05
-    # Extrapolation states: scale of e_delta (rad) and e_psi (rad/s).
-    extrapolation_scale: list[float] = dataclasses.field(
-        default_factory=lambda: [1.0e-3, 0.1]
-    )
+    record_period: float = 0.1
+    # Gauss-Newton learner: amplitude of the extrapolation states in the
+    # Theta-balanced coordinates (Z = Theta^-1/2 xi, |xi_i| = amplitude).
+    extrapolation_amplitude: float = 1.0e-3
     # Regularisation of the Gauss-Newton normal matrix (relative).
     gn_regularization: float = 1.0e-6
 
@@ -116,9 +120,9 @@ def preset(name):
             recenter=False,
             fpsi="literal",
             input_matrix="paper",
-            psi_ref_mode="algebraic",
+            alpha=100.0,
+            psi_ref_dot="exact",
             learning="paper",
-            stack="recorded",
             stack_points="frozen",
         )
     raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")

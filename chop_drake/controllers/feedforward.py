@@ -1,0 +1,75 @@
+"""``Feedforward``: the backstepping feedforward of eqs 7 and 10."""
+
+from pydrake.systems.framework import LeafSystem
+
+
+class Feedforward(LeafSystem):
+    """tau^a of eq 10 and psi_ref = psi_ref^a + psi* of eq 7.
+
+    tau^a = H (psi_ref_dot + F_bar_psi - e_delta) + C delta_dot + G + F with
+    the nominal model (eq 10 after substituting F_psi(delta, psi)), where
+    psi_ref_dot is formed as ``choc.psi_ref_dot`` says (NOTES.md item 5):
+    from the designed error dynamics and d/dt psi* ("nominal", "exact") or
+    as delta_ref_ddot ("ddot_ref"). The Remark 3 band is applied downstream
+    by a Drake ``Saturation`` (see ``saturation.add_choc_torque_path``).
+
+    .. pydrake_system::
+
+        name: Feedforward
+        input_ports:
+        - state
+        - delta_ref
+        - delta_ref_dot
+        - delta_ref_ddot
+        - mu_star
+        - z
+        - psi_star_dot
+        output_ports:
+        - tau_a
+        - psi_ref
+    """
+
+    def __init__(self, law):
+        """
+        Args:
+            law: the :class:`chop_drake.controllers.choc_law.ChocLaw` shared
+                with the critic (gains and nominal model).
+        """
+        super().__init__()
+        self._law = law
+        self._state = self.DeclareVectorInputPort(name="state", size=6)
+        self._ref = self.DeclareVectorInputPort(name="delta_ref", size=3)
+        self._ref_dot = self.DeclareVectorInputPort(
+            name="delta_ref_dot", size=3
+        )
+        self._ref_ddot = self.DeclareVectorInputPort(
+            name="delta_ref_ddot", size=3
+        )
+        self._mu = self.DeclareVectorInputPort(name="mu_star", size=6)
+        self._z = self.DeclareVectorInputPort(name="z", size=6)
+        self._psd = self.DeclareVectorInputPort(name="psi_star_dot", size=3)
+        self.DeclareVectorOutputPort(
+            name="tau_a", size=3, calc=self.CalcTauA
+        )
+        self.DeclareVectorOutputPort(
+            name="psi_ref", size=3, calc=self.CalcPsiRef
+        )
+
+    def CalcTauA(self, context, output):
+        x = self._state.Eval(context)
+        mu = self._mu.Eval(context)
+        output.SetFromVector(
+            self._law.tau_a(
+                x[:3], x[3:], self._ref.Eval(context),
+                self._ref_dot.Eval(context), self._ref_ddot.Eval(context),
+                self._z.Eval(context), mu[3:], self._psd.Eval(context),
+            )
+        )
+
+    def CalcPsiRef(self, context, output):
+        output.SetFromVector(
+            self._law.psi_ref(
+                self._ref_dot.Eval(context), self._z.Eval(context),
+                self._mu.Eval(context)[:3],
+            )
+        )
