@@ -1,0 +1,173 @@
+"""``DiscreteChoc``: CHOC sampled with period T (the STM32F407's 10 ms).
+
+The same :class:`ChocLaw` as the continuous critic and feedforward, run by a
+periodic discrete update. At each sample t_k = k T:
+
+1. the law is evaluated at the sampled state and reference (psi* by Newton,
+   warm-started from the previous sample's psi*);
+2. tau^a (eq 10) and tau* (eq 35) are computed and held until t_{k+1} (the
+   discrete state is the zero-order hold);
+3. the weights take one forward-Euler step of their law:
+   w_{k+1} = w_k + T w_dot(t_k).
+
+The held tau^a and tau* go through the same Remark 3 band and physical clip
+as the continuous variant (``saturation.add_choc_torque_path``).
+"""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from chop_drake.controllers import basis
+
+# Layout of the discrete state.
+_W = slice(0, basis.NUM_WEIGHTS)
+_PSI = slice(21, 24)
+_TAU_A = slice(24, 27)
+_TAU_STAR = slice(27, 30)
+_BELLMAN = slice(30, 32)
+_SIZE = 32
+
+
+class DiscreteChoc(LeafSystem):
+    """Sampled CHOC: critic weights, psi*, and the held torques as discrete
+    state, updated every ``sample_period`` seconds.
+
+    .. pydrake_system::
+
+        name: DiscreteChoc
+        input_ports:
+        - state
+        - delta_ref
+        - delta_ref_dot
+        - delta_ref_ddot
+        output_ports:
+        - tau_a
+        - tau_star
+        - psi_star
+        - weights
+        - bellman_error
+    """
+
+    def __init__(self, law, initial_weights, sample_period):
+        """
+        Args:
+            law: a :class:`chop_drake.controllers.choc_law.ChocLaw`.
+            initial_weights: the 21 weights at t = 0.
+            sample_period: T (s), > 0.
+        """
+        super().__init__()
+        if not sample_period > 0:
+            raise ValueError(f"sample_period must be > 0, got {sample_period}")
+        self._law = law
+        self._period = float(sample_period)
+        self._state = self.DeclareVectorInputPort(name="state", size=6)
+        self._ref = self.DeclareVectorInputPort(name="delta_ref", size=3)
+        self._ref_dot = self.DeclareVectorInputPort(
+            name="delta_ref_dot", size=3
+        )
+        self._ref_ddot = self.DeclareVectorInputPort(
+            name="delta_ref_ddot", size=3
+        )
+        x0 = np.zeros(_SIZE)
+        x0[_W] = initial_weights
+        self._xd = self.DeclareDiscreteState(BasicVector(x0))
+        # The first sample at t = 0 is taken at initialization; the periodic
+        # event then fires at T, 2T, ...
+        self.DeclareInitializationDiscreteUpdateEvent(self.Sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=self._period,
+            update=self.Sample,
+        )
+        for name, sl in (
+            ("tau_a", _TAU_A), ("tau_star", _TAU_STAR), ("psi_star", _PSI),
+            ("weights", _W), ("bellman_error", _BELLMAN),
+        ):
+            self.DeclareVectorOutputPort(
+                name=name, size=sl.stop - sl.start,
+                calc=self._make_output(sl),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+
+    @property
+    def law(self):
+        return self._law
+
+    @property
+    def sample_period(self):
+        return self._period
+
+    def _make_output(self, sl):
+        def calc(context, output):
+            output.SetFromVector(
+                context.get_discrete_state(self._xd).value()[sl]
+            )
+
+        return calc
+
+    def get_weights(self, context):
+        """The 21 critic weights in ``context``."""
+        return context.get_discrete_state(self._xd).value()[_W].copy()
+
+    def step(self, xd, x, qr, qdr, qddr):
+        """One sample: the next discrete state from the current one."""
+        law = self._law
+        q, v = x[:3], x[3:]
+        w = xd[_W]
+        s = law.evaluate(q, v, qr, qdr, w, ps=xd[_PSI])
+        out = np.empty(_SIZE)
+        out[_W] = w + self._period * s.wdot
+        out[_PSI] = s.mu[:3]
+        out[_TAU_A] = law.tau_a(q, v, qr, qdr, qddr, s.Z, s.mu[3:],
+                                s.psi_star_dot)
+        out[_TAU_STAR] = s.mu[3:]
+        out[_BELLMAN] = s.bellman
+        return out
+
+    def Sample(self, context, discrete_state):
+        xd = context.get_discrete_state(self._xd).value()
+        out = self.step(
+            xd, self._state.Eval(context), self._ref.Eval(context),
+            self._ref_dot.Eval(context), self._ref_ddot.Eval(context),
+        )
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(out)
+
+
+def add_discrete_choc(builder, config, state_port, traj_source):
+    """Adds the zoh CHOC to the controller slot; see choc.add_choc."""
+    from chop_drake.controllers.choc import make_law
+    from chop_drake.controllers.saturation import (
+        add_choc_torque_path,
+        tau_a_band,
+    )
+    from chop_drake.diagram import ControllerPorts
+
+    law = make_law(config)
+    ctrl = builder.AddSystem(
+        DiscreteChoc(
+            law, law.initial_weights(config.initial_weights),
+            config.sample_period,
+        )
+    )
+    ctrl.set_name("critic")
+    builder.Connect(state_port, ctrl.GetInputPort("state"))
+    for name in ("delta_ref", "delta_ref_dot", "delta_ref_ddot"):
+        builder.Connect(
+            traj_source.GetOutputPort(name), ctrl.GetInputPort(name)
+        )
+    c = config.choc
+    lo, hi = tau_a_band(config.chi1, config.chi2, c.nu1, c.nu2, c.tau_a_band)
+    tau_cmd = add_choc_torque_path(
+        builder, ctrl.GetOutputPort("tau_a"), ctrl.GetOutputPort("tau_star"),
+        lo, hi,
+    )
+    return ControllerPorts(
+        tau_cmd=tau_cmd,
+        logs={
+            "tau_star": ctrl.GetOutputPort("tau_star"),
+            "psi_star": ctrl.GetOutputPort("psi_star"),
+            "weights": ctrl.GetOutputPort("weights"),
+            "bellman_error": ctrl.GetOutputPort("bellman_error"),
+            "tau_a": ctrl.GetOutputPort("tau_a"),
+        },
+        systems={"critic": ctrl, "law": law},
+    )
