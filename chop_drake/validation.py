@@ -7,6 +7,7 @@ that names the field, the value and the rule.
 import math
 
 import numpy as np
+from pydrake.systems.analysis import GetIntegrationSchemes
 
 from chop_drake.config import ConfigError
 from chop_drake.controllers.saturation import BANDS, tau_a_band
@@ -61,6 +62,8 @@ def validate_config(config):
             _fail(f"windows[{i}]", w, "must be [t0, t1] with t0 < t1")
     _positive("max_weight_norm", config.max_weight_norm)
     sim = config.simulator
+    _choice("simulator.integration_scheme", sim.integration_scheme,
+            GetIntegrationSchemes())
     _positive("simulator.max_step_size", sim.max_step_size)
     if sim.use_error_control:
         _positive("simulator.accuracy", sim.accuracy)
@@ -83,7 +86,8 @@ def _validate_trajectory(config):
     try:
         check_reachable(traj, 0.0, t1, min(t1 / 400.0, 0.05), elbow=t.elbow)
     except UnreachableTargetError as e:
-        raise ConfigError(f"trajectory: {e}") from None
+        _fail("trajectory.center, trajectory.radius", (t.center, t.radius),
+              f"the circle leaves the workspace: {e}")
 
 
 def _validate_plant(config):

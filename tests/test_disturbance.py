@@ -126,7 +126,7 @@ def test_random_is_smooth_and_band_limited():
     power = np.abs(np.fft.rfft(values * window, axis=0)) ** 2
     freqs = np.fft.rfftfreq(len(times), dt)
     above = power[freqs > 1.1 * bandwidth].sum(axis=0)
-    assert np.all(above < 1e-4 * power.sum(axis=0))
+    assert np.all(above < 1e-6 * power.sum(axis=0))
 
 
 def test_step_via_simulator():
