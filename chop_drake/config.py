@@ -167,8 +167,9 @@ def load_config(path=None, data=None, validate=True):
         raw = _parse_yaml(data)
         _check_schema(raw, Config, "")
         defaults = Config(choc=preset(_choc_preset_name(raw)))
+        # An empty (or comment-only) document means "all defaults".
         config = yaml_load_typed(
-            schema=Config, data=data or "{}", defaults=defaults
+            schema=Config, data=data if raw else "{}", defaults=defaults
         )
     except OSError as e:
         raise ConfigError(f"{where}: cannot read: {e}") from None
@@ -259,6 +260,14 @@ def _is_union(schema):
     )
 
 
+def _same_shape(value, schema):
+    if isinstance(value, dict):
+        return _schema_fields(schema) is not None
+    if isinstance(value, list):
+        return typing.get_origin(schema) is list
+    return False
+
+
 def _scalar_ok(value, schema):
     if isinstance(value, bool) or schema is bool:
         return schema is bool and (
@@ -292,9 +301,14 @@ def _check_schema(value, schema, path):
         args = typing.get_args(schema)
         if value is None and type(None) in args:
             return
-        for alt in args:
-            if alt is type(None):
-                continue
+        alternatives = [a for a in args if a is not type(None)]
+        for alt in alternatives:
+            # A mapping or a list: check it against the alternative of that
+            # shape, so the message points inside it.
+            if _same_shape(value, alt):
+                _check_schema(value, alt, path)
+                return
+        for alt in alternatives:
             try:
                 _check_schema(value, alt, path)
                 return

@@ -44,7 +44,7 @@ def settle_time(t, w, t0, t1, fraction=SETTLE_FRACTION):
     return float(ts[last_far + 1] - t0)
 
 
-def compute_metrics(log, windows, change_time=None):
+def compute_metrics(log, windows, change_time=None, weight_scale=None):
     """Per-window errors, torque ranges and weight settling of a log.
 
     Args:
@@ -52,6 +52,9 @@ def compute_metrics(log, windows, change_time=None):
             delta, delta_ref, p_desired, tau; optional tau_star, weights).
         windows: [[t0, t1], ...] (s).
         change_time: the load-change time (s), or None.
+        weight_scale: per-weight scale (21) applied before the settle test;
+            CHOC passes s_i s_j (Z = S xi, S = Theta^-1/2), the balanced
+            coordinates in which the 21 weights are commensurate.
     """
     t = log["t"]
     joint_err = log["delta"] - log["delta_ref"]
@@ -85,12 +88,15 @@ def compute_metrics(log, windows, change_time=None):
         out["tau_star_max"] = float(log["tau_star"].max())
     if "weights" in log:
         w = log["weights"]
+        if weight_scale is not None:
+            w = w * weight_scale
         end = change_time if change_time is not None else t[-1]
         out["weights_settle_time_s"] = settle_time(t, w, t[0], end)
         out["weights_settle_definition"] = (
             f"first time after which ||W(t) - W(t_end)|| <= "
             f"{SETTLE_FRACTION:g} ||W(t_end)|| up to t_end (the load-change "
-            "time, or the end of the run)"
+            "time, or the end of the run); W in balanced coordinates "
+            "(w_k s_i s_j) for CHOC"
         )
         if change_time is not None and t[-1] > change_time:
             out["weights_resettle_time_s"] = settle_time(

@@ -10,6 +10,7 @@ horizontal (the Scorbot's elbow is belt-driven from the base).
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -180,6 +181,16 @@ def kinetic_energy(q, v, p=PAPER_PARAMS):
 def forward_dynamics(q, v, tau, tau_d=None, p=PAPER_PARAMS,
                      coulomb_epsilon=0.0):
     """delta_ddot from eq 3: H dd + C d + G + F = tau - tau_d."""
+    p = _unpack(p)
+    if _all_float(q, v, tau, p) and (tau_d is None or _all_float(tau_d)):
+        rhs = np.asarray(tau, dtype=float)
+        if tau_d is not None:
+            rhs = rhs - np.asarray(tau_d, dtype=float)
+        return np.array(forward_dynamics_float(
+            np.asarray(q, dtype=float).tolist(),
+            np.asarray(v, dtype=float).tolist(), rhs.tolist(),
+            p.tolist(), coulomb_epsilon,
+        ))
     H = mass_matrix(q, p)
     rhs = (
         np.asarray(tau)
@@ -194,3 +205,82 @@ def forward_dynamics(q, v, tau, tau_d=None, p=PAPER_PARAMS,
 
         return inv(H).dot(rhs)
     return np.linalg.solve(H, rhs)
+
+
+# -- float fast path ---------------------------------------------------------
+# The functions below are the same equations (53-56) written with Python
+# floats and ``math``, for the simulation's hot loop: numpy's per-call
+# overhead on 3-vectors costs more than the arithmetic. They take and return
+# plain lists of floats (p: the packed 18-vector as a list) and agree with
+# the scalar-generic functions above to round-off (tests/test_fast_path.py).
+
+
+def _all_float(*arrays):
+    """True when every argument is a float numpy array (not AutoDiffXd)."""
+    return all(
+        isinstance(a, np.ndarray) and a.dtype.kind == "f" for a in arrays
+    )
+
+
+def mass_terms_float(q, p):
+    """(h11, h22, h23, h33) of H(delta) (eq 53; h12 = h13 = 0)."""
+    q1, q2 = q[1], q[2]
+    le, l2 = p[14], p[15]
+    c2 = math.cos(q1)
+    h11 = (
+        2.0 * p[0] * le * c2
+        + 2.0 * p[1] * (le + l2 * c2) * math.cos(q2)
+        + 0.5 * p[2] * math.cos(2.0 * q1)
+        + 0.5 * p[3] * math.cos(2.0 * q2)
+        + p[4]
+    )
+    return h11, p[5], l2 * p[1] * math.cos(q2 - q1), p[6]
+
+
+def mass_inverse_float(h11, h22, h23, h33):
+    """(i11, i22, i23, i33) of H^-1 for the block structure of eq 53."""
+    det = h22 * h33 - h23 * h23
+    return 1.0 / h11, h33 / det, -h23 / det, h22 / det
+
+
+def bias_float(q, v, p, coulomb_epsilon, with_gravity=True):
+    """n = C(q, v) v + G(q) + F(v) (eqs 54-56) as a list of 3 floats."""
+    s1, s2, s3, s4 = p[0], p[1], p[2], p[3]
+    le, l2 = p[14], p[15]
+    q1, q2 = q[1], q[2]
+    v0, v1, v2 = v[0], v[1], v[2]
+    c2, s2q = math.cos(q1), math.sin(q1)
+    c3, s3q = math.cos(q2), math.sin(q2)
+    d1 = -(s1 * le * s2q + s2 * l2 * s2q * c3 + 0.5 * s3 * math.sin(2.0 * q1))
+    d2 = -(s2 * (le + l2 * c2) * s3q + 0.5 * s4 * math.sin(2.0 * q2))
+    d3 = l2 * s2 * math.sin(q2 - q1)
+    n0 = (d1 * v1 + d2 * v2) * v0 + d1 * v0 * v1 + d2 * v0 * v2
+    n1 = -d1 * v0 * v0 - d3 * v2 * v2
+    n2 = -d2 * v0 * v0 + d3 * v1 * v1
+    if with_gravity:
+        g = p[17]
+        n1 += s1 * g * c2
+        n2 += s2 * g * c3
+    if coulomb_epsilon > 0.0:
+        inv = 1.0 / coulomb_epsilon
+        f0, f1, f2 = math.tanh(v0 * inv), math.tanh(v1 * inv), math.tanh(
+            v2 * inv
+        )
+    else:
+        f0 = (v0 > 0.0) - (v0 < 0.0)
+        f1 = (v1 > 0.0) - (v1 < 0.0)
+        f2 = (v2 > 0.0) - (v2 < 0.0)
+    return [
+        n0 + p[7] * v0 + p[10] * f0,
+        n1 + p[8] * v1 + p[11] * f1,
+        n2 + p[9] * v2 + p[12] * f2,
+    ]
+
+
+def forward_dynamics_float(q, v, tau, p, coulomb_epsilon=0.0):
+    """delta_ddot of eq 3 (floats): H^-1 (tau - C v - G - F)."""
+    h11, h22, h23, h33 = mass_terms_float(q, p)
+    n = bias_float(q, v, p, coulomb_epsilon)
+    r0, r1, r2 = tau[0] - n[0], tau[1] - n[1], tau[2] - n[2]
+    det = h22 * h33 - h23 * h23
+    return [r0 / h11, (h33 * r1 - h23 * r2) / det, (h22 * r2 - h23 * r1) / det]

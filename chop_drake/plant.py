@@ -72,6 +72,7 @@ def ScorbotPlant_(T):
                     f"{parameter_change_factor}"
                 )
             self._params = params
+            self._is_float = T == float
             self._coulomb_epsilon = float(coulomb_epsilon)
             self._change_time = parameter_change_time
             self._change_factor = float(parameter_change_factor)
@@ -127,6 +128,9 @@ def ScorbotPlant_(T):
             return p
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._is_float:
+                self._calc_derivatives_float(context, derivatives)
+                return
             x = context.get_continuous_state_vector().CopyToVector()
             q, v = x[:3], x[3:]
             tau = self._tau.Eval(context)
@@ -142,6 +146,20 @@ def ScorbotPlant_(T):
             derivatives.get_mutable_vector().SetFromVector(
                 np.concatenate([v, vdot])
             )
+
+        def _calc_derivatives_float(self, context, derivatives):
+            # The same equations with Python floats (model.*_float): numpy
+            # overhead on 3-vectors dominates the arithmetic here.
+            x = context.get_continuous_state_vector().CopyToVector().tolist()
+            tau = self._tau.Eval(context).tolist()
+            if self._tau_d.HasValue(context):
+                td = self._tau_d.Eval(context)
+                tau = [tau[0] - td[0], tau[1] - td[1], tau[2] - td[2]]
+            p = self.effective_params(context).tolist()
+            vdot = model.forward_dynamics_float(
+                x[:3], x[3:], tau, p, self._coulomb_epsilon
+            )
+            derivatives.get_mutable_vector().SetFromVector(x[3:] + vdot)
 
         @property
         def params(self):

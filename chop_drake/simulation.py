@@ -21,6 +21,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from chop_drake.controllers import basis
 from chop_drake.diagram import build_diagram, collect_log
 from chop_drake.metrics import compute_metrics
 
@@ -79,11 +80,14 @@ class _Monitor:
                 )
                 return EventStatus.ReachedTermination(None, self.reason)
         if self.progress and t >= self._next_report:
+            tty = sys.stderr.isatty()
             sys.stderr.write(
-                f"\r  t = {t:7.2f} / {self.config.duration:g} s"
+                f"{chr(13) if tty else ''}  t = {t:7.2f} / "
+                f"{self.config.duration:g} s{'' if tty else chr(10)}"
             )
             sys.stderr.flush()
-            self._next_report = t + max(self.config.duration / 50.0, 0.1)
+            steps = 50 if tty else 10
+            self._next_report = t + max(self.config.duration / steps, 0.1)
         return EventStatus.Succeeded()
 
 
@@ -123,13 +127,16 @@ def simulate(config, progress=False, handles=None):
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
     wall = time.perf_counter() - start
-    if progress:
+    if progress and sys.stderr.isatty():
         sys.stderr.write("\n")
     t_stop = context.get_time()
     log = collect_log(handles, context)
     change = config.parameter_change
+    law = handles.controller.systems.get("law")
+    scale = None if law is None else law.S[basis.PI] * law.S[basis.PJ]
     metrics = compute_metrics(
-        log, config.windows, None if change is None else change.time
+        log, config.windows, None if change is None else change.time,
+        weight_scale=scale,
     )
     integrator = simulator.get_integrator()
     stats = {

@@ -157,9 +157,7 @@ def test_choc_paper_preset_with_overrides():
     config = load_config(
         data="choc: {preset: paper, rho: 2.0, K1: [1.0, 2.0, 3.0]}"
     )
-    expected = dataclasses.replace(
-        preset("paper"), rho=2.0, K1=[1.0, 2.0, 3.0]
-    )
+    expected = dataclasses.replace(preset("paper"), rho=2.0, K1=[1.0, 2.0, 3.0])
     assert config.choc == expected
 
 
@@ -186,55 +184,78 @@ RULES = [
     ("controller: pid", r"^controller = 'pid'"),
     ("variant: discrete", r"^variant = 'discrete'"),
     ("sample_period: 0", r"^sample_period = 0"),
-    ("{duration: 0.005, sample_period: 0.01}",
-     r"^sample_period = 0.01: must be <= duration"),
+    (
+        "{duration: 0.005, sample_period: 0.01}",
+        r"^sample_period = 0.01: must be <= duration",
+    ),
     ("log_period: 0", r"^log_period = 0"),
     ("chi1: 0.1", r"^chi1, chi2 = \(0.1, 0.9\)"),
     ("chi2: -0.1", r"^chi1, chi2 = \(-0.8, -0.1\)"),
     ("trajectory: {center: [0.36, 0.0]}", r"^trajectory.center = "),
     ("trajectory: {center: [0.36, .nan, 0.4]}", r"^trajectory.center = "),
     ("trajectory: {radius: 0}", r"^trajectory.radius = 0"),
-    ("trajectory: {angular_frequency: 0}",
-     r"^trajectory.angular_frequency = 0"),
+    (
+        "trajectory: {angular_frequency: 0}",
+        r"^trajectory.angular_frequency = 0",
+    ),
     ("trajectory: {elbow: sideways}", r"^trajectory.elbow = 'sideways'"),
-    ("trajectory: {radius: 0.2}",
-     r"^trajectory.center, trajectory.radius = .*at t = 1\.35 s"),
-    ("trajectory: {center: [1.0, 0.0, 0.4]}",
-     r"^trajectory.center, trajectory.radius = .*at t = 0 s"),
+    (
+        "trajectory: {radius: 0.2}",
+        r"^trajectory.center, trajectory.radius = .*at t = 1\.35 s",
+    ),
+    (
+        "trajectory: {center: [1.0, 0.0, 0.4]}",
+        r"^trajectory.center, trajectory.radius = .*at t = 0 s",
+    ),
     ("plant: {model: urdf}", r"^plant.model = 'urdf'"),
-    ("plant: {model: multibody}",
-     r"^plant.model = 'multibody': .*parameter_change"),
+    (
+        "plant: {model: multibody}",
+        r"^plant.model = 'multibody': .*parameter_change",
+    ),
     ("plant: {coulomb_epsilon: -0.01}", r"^plant.coulomb_epsilon = -0.01"),
     ("plant: {initial_state: [0, 0, 0]}", r"^plant.initial_state = "),
     ("disturbance: {kind: gaussian}", r"^disturbance.kind = 'gaussian'"),
-    ("disturbance: {kind: sine, amplitude: [0.1, 0.1]}",
-     r"^disturbance.amplitude = "),
-    ("disturbance: {kind: sine, frequency: [1, 1]}",
-     r"^disturbance.frequency = "),
-    ("disturbance: {kind: sine, frequency: [1, -1, 1]}",
-     r"^disturbance.frequency = .*>= 0"),
+    (
+        "disturbance: {kind: sine, amplitude: [0.1, 0.1]}",
+        r"^disturbance.amplitude = ",
+    ),
+    (
+        "disturbance: {kind: sine, frequency: [1, 1]}",
+        r"^disturbance.frequency = ",
+    ),
+    (
+        "disturbance: {kind: sine, frequency: [1, -1, 1]}",
+        r"^disturbance.frequency = .*>= 0",
+    ),
     ("disturbance: {kind: sine, phase: [0]}", r"^disturbance.phase = "),
-    ("disturbance: {kind: random, bandwidth: 0}",
-     r"^disturbance.bandwidth = 0"),
-    ("disturbance: {kind: random, amplitude: [0.1, -0.1, 0.1]}",
-     r"^disturbance.amplitude = .*standard deviation"),
-    ("disturbance: {kind: step, step_time: -1}",
-     r"^disturbance.step_time = -1"),
+    (
+        "disturbance: {kind: random, bandwidth: 0}",
+        r"^disturbance.bandwidth = 0",
+    ),
+    (
+        "disturbance: {kind: random, amplitude: [0.1, -0.1, 0.1]}",
+        r"^disturbance.amplitude = .*standard deviation",
+    ),
+    (
+        "disturbance: {kind: step, step_time: -1}",
+        r"^disturbance.step_time = -1",
+    ),
     ("parameter_change: {factor: 0}", r"^parameter_change.factor = 0"),
     ("parameter_change: {time: -1}", r"^parameter_change.time = -1"),
     ("choc: {nu1: -0.9}", r"^choc.nu1, choc.nu2 = \(-0.9, 0.15\): need chi1"),
     ("choc: {nu2: 1.0}", r"^choc.nu1, choc.nu2 = \(-0.1, 1.0\): need chi1"),
     ("choc: {nu1: 0.2, nu2: 0.1}", r"^choc.nu1, choc.nu2 = \(0.2, 0.1\)"),
-    ("choc: {nu1: 0.1, nu2: 0.2}",
-     r"^choc.nu1, choc.nu2 = \(0.1, 0.2\): need nu1 < 0 < nu2"),
+    (
+        "choc: {nu1: 0.1, nu2: 0.2}",
+        r"^choc.nu1, choc.nu2 = \(0.1, 0.2\): need nu1 < 0 < nu2",
+    ),
     ("choc: {tau_a_band: wide}", r"^choc.tau_a_band = 'wide'"),
     ("choc: {K1: [1, 0, 1]}", r"^choc.K1 = .*positive definite"),
     ("choc: {K2: [1, 1, -1]}", r"^choc.K2 = .*positive definite"),
     ("choc: {K3: [0, 1, 1]}", r"^choc.K3 = .*positive definite"),
     ("choc: {K4: [1, 1, 0]}", r"^choc.K4 = .*positive definite"),
     ("choc: {K1: [1, 1]}", r"^choc.K1 = .*3 finite numbers"),
-    ("choc: {theta: [1, 1, 1, 1, 1, 0]}",
-     r"^choc.theta = .*positive definite"),
+    ("choc: {theta: [1, 1, 1, 1, 1, 0]}", r"^choc.theta = .*positive definite"),
     ("choc: {theta: [1, 1, 1]}", r"^choc.theta = .*6 finite numbers"),
     ("choc: {R: [1, 1, 1, 1, 1, -1]}", r"^choc.R = .*positive definite"),
     ("choc: {R: [1, 1, 1, 1, 1, .inf]}", r"^choc.R = .*6 finite numbers"),
@@ -242,14 +263,18 @@ RULES = [
     ("choc: {alpha: -1}", r"^choc.alpha = -1"),
     ("initial_weights: ones", r"^initial_weights = 'ones'"),
     ("initial_weights: [1, 2, 3]", r"^initial_weights = .*21 finite"),
-    ("initial_weights: [" + ", ".join(["0"] * 20 + [".nan"]) + "]",
-     r"^initial_weights = .*21 finite"),
+    (
+        "initial_weights: [" + ", ".join(["0"] * 20 + [".nan"]) + "]",
+        r"^initial_weights = .*21 finite",
+    ),
     ("windows: [[5, 1]]", r"^windows\[0\] = \[5.0, 1.0\]"),
     ("windows: [[1, 2], [3, 3]]", r"^windows\[1\] = \[3.0, 3.0\]"),
     ("windows: [[1, 2, 3]]", r"^windows\[0\] = "),
     ("max_weight_norm: 0", r"^max_weight_norm = 0"),
-    ("simulator: {integration_scheme: rk4}",
-     r"^simulator.integration_scheme = 'rk4'"),
+    (
+        "simulator: {integration_scheme: rk4}",
+        r"^simulator.integration_scheme = 'rk4'",
+    ),
     ("simulator: {max_step_size: 0}", r"^simulator.max_step_size = 0"),
     ("simulator: {accuracy: 0}", r"^simulator.accuracy = 0"),
 ]

@@ -59,16 +59,20 @@ def test_sine_equals_formula():
     phi = np.array(config.phase)
     for t in np.linspace(0.0, 10.0, 37):
         expected = a * np.sin(2.0 * np.pi * f * t + phi)
-        np.testing.assert_allclose(_eval(source, t), expected,
-                                   rtol=1e-14, atol=1e-16)
-        np.testing.assert_allclose(source.value(t), expected,
-                                   rtol=1e-14, atol=1e-16)
+        np.testing.assert_allclose(
+            _eval(source, t), expected, rtol=1e-14, atol=1e-16
+        )
+        np.testing.assert_allclose(
+            source.value(t), expected, rtol=1e-14, atol=1e-16
+        )
 
 
 def _random(seed, amplitude=(0.02, 0.05, 0.1), bandwidth=2.0):
     return DisturbanceSource(
         DisturbanceConfig(
-            kind="random", amplitude=list(amplitude), seed=seed,
+            kind="random",
+            amplitude=list(amplitude),
+            seed=seed,
             bandwidth=bandwidth,
         )
     )
@@ -103,8 +107,9 @@ def test_random_std_is_amplitude(seed):
     values = np.array([source.value(t) for t in times])
     std = values.std(axis=0)
     np.testing.assert_allclose(std, amplitude, rtol=0.2)
-    np.testing.assert_allclose(values.mean(axis=0), 0.0,
-                               atol=0.2 * amplitude.max())
+    np.testing.assert_allclose(
+        values.mean(axis=0), 0.0, atol=0.2 * amplitude.max()
+    )
 
 
 def test_random_is_smooth_and_band_limited():

@@ -40,8 +40,12 @@ def _frictionless(params=PAPER_PARAMS):
     sigma = list(params.sigma)
     sigma[7:13] = [0.0] * 6
     return ScorbotParams(
-        sigma=sigma, l1=params.l1, le=params.le, l2=params.l2,
-        l3=params.l3, g=params.g,
+        sigma=sigma,
+        l1=params.l1,
+        le=params.le,
+        l2=params.l2,
+        l3=params.l3,
+        g=params.g,
     )
 
 
@@ -160,9 +164,7 @@ def test_state_output_is_the_state():
     plant = ScorbotPlant()
     x = np.array([0.1, -0.2, 0.3, 1.0, -1.0, 0.5])
     context = _context(plant, x)
-    np.testing.assert_array_equal(
-        plant.get_output_port(0).Eval(context), x
-    )
+    np.testing.assert_array_equal(plant.get_output_port(0).Eval(context), x)
 
 
 @pytest.mark.parametrize("eps", [0.0, 0.01])
@@ -199,9 +201,7 @@ def test_disturbance_sign_of_eq_3():
         _close(lhs, tau - tau_d, 1e-10)
         # tau_d acts exactly like -tau_d added to tau.
         same = _context(plant, np.concatenate([q, v]), tau - tau_d)
-        _close(
-            vdot, plant.EvalTimeDerivatives(same).CopyToVector()[3:], 1e-12
-        )
+        _close(vdot, plant.EvalTimeDerivatives(same).CopyToVector()[3:], 1e-12)
 
 
 def test_numeric_parameter_changes_dynamics_in_context():
@@ -235,8 +235,9 @@ class _GravityCompensation(LeafSystem):
         output.SetFromVector(model.gravity(x[:3], self._params))
 
 
-def _simulate_energy(plant_params, compensate, coulomb_epsilon, x0, t_final,
-                     n_samples):
+def _simulate_energy(
+    plant_params, compensate, coulomb_epsilon, x0, t_final, n_samples
+):
     builder = DiagramBuilder()
     plant = builder.AddSystem(
         ScorbotPlant(params=plant_params, coulomb_epsilon=coulomb_epsilon)
@@ -327,8 +328,7 @@ def test_autodiff_plant_gradients_match_finite_differences(eps):
             context, np.array([AutoDiffXd(t) for t in tau])
         )
         xdot = plant_ad.EvalTimeDerivatives(context).CopyToVector()
-        _close(ExtractValue(xdot).reshape(6), _float_xdot(plant, x, tau),
-               1e-12)
+        _close(ExtractValue(xdot).reshape(6), _float_xdot(plant, x, tau), 1e-12)
         fd = _fd_jacobian(lambda y: _float_xdot(plant, y, tau), x)
         _close(ExtractGradient(xdot), fd, 1e-6)
 
@@ -336,20 +336,24 @@ def test_autodiff_plant_gradients_match_finite_differences(eps):
 def test_autodiff_plant_keeps_construction_arguments():
     x0 = [0.1, 0.2, 0.3, 0.0, 0.1, 0.0]
     plant = ScorbotPlant(
-        params=PAPER_PARAMS.scaled(1.5), coulomb_epsilon=0.02,
-        parameter_change_time=3.0, parameter_change_factor=2.5,
+        params=PAPER_PARAMS.scaled(1.5),
+        coulomb_epsilon=0.02,
+        parameter_change_time=3.0,
+        parameter_change_factor=2.5,
         initial_state=x0,
     )
     plant_ad = plant.ToAutoDiffXd()
     context = plant_ad.CreateDefaultContext()
     np.testing.assert_array_equal(
-        ExtractValue(context.get_continuous_state_vector().CopyToVector())
-        .reshape(6),
+        ExtractValue(
+            context.get_continuous_state_vector().CopyToVector()
+        ).reshape(6),
         x0,
     )
     np.testing.assert_array_equal(
-        ExtractValue(context.get_numeric_parameter(0).CopyToVector())
-        .reshape(NUM_PARAMS),
+        ExtractValue(context.get_numeric_parameter(0).CopyToVector()).reshape(
+            NUM_PARAMS
+        ),
         PAPER_PARAMS.scaled(1.5).to_vector(),
     )
     assert context.num_discrete_state_groups() == 1
@@ -370,7 +374,8 @@ def test_linearize_smooth_plant_matches_finite_differences():
     tau = model.gravity(q)  # an equilibrium
     context = _context(plant, x, tau)
     lin = Linearize(
-        plant, context,
+        plant,
+        context,
         input_port_index=plant.get_input_port(0).get_index(),
         output_port_index=plant.get_output_port(0).get_index(),
     )
@@ -410,10 +415,10 @@ def test_parameter_change_event():
     def check_dynamics(params):
         x = plant_context.get_continuous_state_vector().CopyToVector()
         vdot = plant.EvalTimeDerivatives(plant_context).CopyToVector()[3:]
-        _close(vdot, model.forward_dynamics(x[:3], x[3:], tau, p=params),
-               1e-12)
+        _close(vdot, model.forward_dynamics(x[:3], x[3:], tau, p=params), 1e-12)
         np.testing.assert_allclose(
-            plant.effective_params(plant_context), params.to_vector(),
+            plant.effective_params(plant_context),
+            params.to_vector(),
             rtol=1e-15,
         )
 
@@ -445,10 +450,14 @@ def test_parameter_change_event():
     "kwargs, match",
     [
         (dict(coulomb_epsilon=-0.01), "coulomb_epsilon"),
-        (dict(parameter_change_time=1.0, parameter_change_factor=0.0),
-         "parameter_change_factor"),
-        (dict(parameter_change_time=1.0, parameter_change_factor=-2.0),
-         "parameter_change_factor"),
+        (
+            dict(parameter_change_time=1.0, parameter_change_factor=0.0),
+            "parameter_change_factor",
+        ),
+        (
+            dict(parameter_change_time=1.0, parameter_change_factor=-2.0),
+            "parameter_change_factor",
+        ),
         (dict(initial_state=[0.0] * 5), "initial_state"),
         (dict(initial_state=[0.0] * 7), "initial_state"),
         (dict(initial_state=[[0.0] * 3] * 2), "initial_state"),

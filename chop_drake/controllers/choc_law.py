@@ -7,6 +7,7 @@ reading is a field of :class:`ChocConfig`; this module implements each.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -53,9 +54,15 @@ class ChocLaw:
         q_init: the pose (3) at which rho = 2 gamma* and the Riccati start
             are computed (the paper's delta(0)).
         params: the controller's nominal ScorbotParams.
+        fast: evaluate with the float fast path (closed-form 3 x 3 algebra,
+            Python-float Newton iteration, the Gauss-Newton learner with
+            precomputed extrapolation-state terms). ``False`` runs the
+            reference implementation (``_reference_evaluate``,
+            ``_reference_tau_a``), which the fast path matches to round-off
+            (tests/test_fast_path.py).
     """
 
-    def __init__(self, choc, q_init, params=PAPER_PARAMS):
+    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -99,6 +106,8 @@ class ChocLaw:
         X += [E[i] - E[j] for i in range(6) for j in range(i + 1, 6)]
         self.Zx = c.extrapolation_amplitude * np.array(X) * self.S
         self.colscale = 1.0 / (self.S[basis.PI] * self.S[basis.PJ])
+        self.fast = bool(fast)
+        self._init_fast()
 
     # -- the augmented system (12) ----------------------------------------
     def input_matrices(self, Hinv):
@@ -220,6 +229,13 @@ class ChocLaw:
         ``stack`` holds (Psi_i, kappa_i) pairs of the recorded concurrent-
         learning points (paper learner).
         """
+        if self.fast:
+            return self._fast_evaluate(q, v, qr, qdr, w, stack, ps, learn)
+        return self._reference_evaluate(q, v, qr, qdr, w, stack, ps, learn)
+
+    def _reference_evaluate(self, q, v, qr, qdr, w, stack=(), ps=None,
+                            learn=True):
+        """:meth:`evaluate` as plain numpy (the readable reference)."""
         c = self.c
         e, ed = q - qr, v - qdr
         H = model.mass_matrix(q, self.p)
@@ -296,6 +312,17 @@ class ChocLaw:
     # -- eq 10: the feedforward torque -------------------------------------
     def tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):
         """tau^a of eq 10 (before the Remark 3 band)."""
+        if self.fast:
+            return self._fast_tau_a(
+                q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot
+            )
+        return self._reference_tau_a(
+            q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot
+        )
+
+    def _reference_tau_a(self, q, v, qr, qdr, qddr, Z, tau_star,
+                         psi_star_dot):
+        """:meth:`tau_a` as plain numpy (the readable reference)."""
         e, ed = q - qr, v - qdr
         n = (
             model.coriolis_matrix(q, v, self.p) @ v
@@ -318,3 +345,246 @@ class ChocLaw:
     def psi_ref(self, qdr, Z, psi_star):
         """psi_ref = psi_ref^a + psi* (eq 7), for logging."""
         return qdr + self.K1 * Z[3:] - self.K2 * Z[:3] + psi_star
+
+    # -- the float fast path -----------------------------------------------
+    # The same equations as the reference methods above, arranged for speed:
+    # H^-1 in closed form (H = diag(h11) + a 2 x 2 block), B and D never
+    # formed (B = [I 0; Bc21 G], D = [0; -G], G = diag(cb) H^-1), the Newton
+    # iteration on Python floats (its tanh argument is affine in psi*), and
+    # the extrapolation states' constant terms (Zx, Zx A^T, Zx^T Theta Zx,
+    # the basis index gathers) precomputed.
+
+    def _init_fast(self):
+        c = self.c
+        self._pl = self.p.tolist()
+        self._coupled = c.input_matrix == "coupled"
+        gain = self.vs if c.tanh_gain == "varsigma" else self.rho
+        self._gi = 1.0 / (2.0 * gain * self.r)
+        self._dden = (
+            2.0 * self.rho**2 if c.d_gain == "rho_squared" else 2.0 * self.rho
+        )
+        self._k4b = self.K4 if self._coupled else np.zeros(3)
+        self._kc = 1.0 / (1.0 + self.K1)
+        # M = Bc^T 2 P dZ / (2 gain r) = (P[:3, 3:] - K4 P[3:, 3:]) * _mfac.
+        self._mfac = (-2.0 * self._kc)[None, :] * self._gi[:3, None]
+        self._a21 = -(1.0 + self.K3) + self.K4 * self.K2
+        self._a22 = -self.K4 * (1.0 + self.K1)
+        self._cost_a0 = self.a0 * np.tanh(self.a0) - _logcosh(self.a0)
+        self._cost_c1 = 2.0 * self.vs**2 * self.r
+        self._cost_c2 = 2.0 * self.vs * self.r * self.a0
+        Zx = self.Zx
+        self._ZxA = Zx @ self.A.T
+        self._kx0 = (Zx**2 * self.theta).sum(axis=-1)
+        self._ZxPI = Zx[:, basis.PI]
+        self._ZxPJ = Zx[:, basis.PJ]
+        self._diag21 = np.arange(basis.NUM_WEIGHTS) * (basis.NUM_WEIGHTS + 1)
+
+    def _fast_cost(self, arg, t, mu):
+        """:meth:`cost` with tanh(arg) = t given (rows or one point)."""
+        if self.c.cost_form == "printed":
+            return self.cost(arg, mu)
+        F = self._cost_c1 * (
+            arg * t - _logcosh(arg) - self._cost_a0
+        ) + self._cost_c2 * mu
+        return F.sum(axis=-1)
+
+    def _fast_hinv(self, q):
+        """(H, G) at q: H (3 x 3) and G = diag(cb) H^-1."""
+        h11, h22, h23, h33 = model.mass_terms_float(q.tolist(), self._pl)
+        i11, i22, i23, i33 = model.mass_inverse_float(h11, h22, h23, h33)
+        H = np.array([[h11, 0.0, 0.0], [0.0, h22, h23], [0.0, h23, h33]])
+        G = np.array([[i11, 0.0, 0.0], [0.0, i22, i23], [0.0, i23, i33]])
+        G *= self.cb[:, None]
+        return H, G
+
+    def _fast_fpsi_error(self, e, ep):
+        if self.c.fpsi == "pd":
+            return np.zeros(3)
+        el, epl = e.tolist(), ep.tolist()
+        h11, h22, h23, h33 = model.mass_terms_float(el, self._pl)
+        n = model.bias_float(
+            el, epl, self._pl, MODEL_COULOMB_EPSILON,
+            with_gravity=self.c.fpsi == "literal",
+        )
+        det = h22 * h33 - h23 * h23
+        return np.array([
+            -n[0] / h11, -(h33 * n[1] - h23 * n[2]) / det,
+            -(h22 * n[2] - h23 * n[1]) / det,
+        ])
+
+    def _fast_psi_star(self, e, ed, P, ps):
+        """:meth:`solve_psi_star` (same iteration, same stopping rule)."""
+        kc = self._kc
+        Z0 = np.concatenate([e, (ed + self.K2 * e) * kc])
+        VZ = 2.0 * (Z0 @ P)
+        u0 = VZ[:3] - self._k4b * VZ[3:]
+        a0, a1, a2 = (u0 * self._gi[:3] + self.a0).tolist()
+        M = (P[:3, 3:] - self._k4b[:, None] * P[3:, 3:]) * self._mfac
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M.tolist()
+        if ps is None:
+            p0 = p1 = p2 = 0.0
+        else:
+            p0, p1, p2 = (float(x) for x in ps)
+        vs, vr, tol = self.vs, self.vr, _NEWTON_TOL
+        tanh = math.tanh
+        for _ in range(_NEWTON_ITERATIONS):
+            t0 = tanh(a0 + m00 * p0 + m01 * p1 + m02 * p2)
+            t1 = tanh(a1 + m10 * p0 + m11 * p1 + m12 * p2)
+            t2 = tanh(a2 + m20 * p0 + m21 * p1 + m22 * p2)
+            g0 = p0 - (vr - vs * t0)
+            g1 = p1 - (vr - vs * t1)
+            g2 = p2 - (vr - vs * t2)
+            if abs(g0) < tol and abs(g1) < tol and abs(g2) < tol:
+                break
+            # (I + J) x = g with J = -vs sech^2(arg) M, as the reference.
+            s0 = -vs * (1.0 - t0 * t0)
+            s1 = -vs * (1.0 - t1 * t1)
+            s2 = -vs * (1.0 - t2 * t2)
+            x0, x1, x2 = _solve3(
+                1.0 + s0 * m00, s0 * m01, s0 * m02,
+                s1 * m10, 1.0 + s1 * m11, s1 * m12,
+                s2 * m20, s2 * m21, 1.0 + s2 * m22,
+                g0, g1, g2,
+            )
+            p0, p1, p2 = p0 - x0, p1 - x1, p2 - x2
+        return np.array([p0, p1, p2])
+
+    def _fast_evaluate(self, q, v, qr, qdr, w, stack=(), ps=None,
+                       learn=True):
+        c = self.c
+        q = np.asarray(q, dtype=float)
+        e, ed = q - qr, v - qdr
+        H, G = self._fast_hinv(q)
+        P = basis.weights_to_matrix(w)
+        ps = self._fast_psi_star(e, ed, P, ps)
+        ep = (ed + self.K2 * e - ps) / (1.0 + self.K1)
+        Z = np.concatenate([e, ep])
+        VZ = 2.0 * (Z @ P)
+        u = np.empty(6)
+        u[:3] = VZ[:3] - self._k4b * VZ[3:]
+        u[3:] = VZ[3:] @ G
+        arg = u * self._gi + self.a0
+        th = np.tanh(arg)
+        mu = self.vr - self.vs * th
+        mu[:3] = ps
+        d = u[3:] * (-1.0 / self._dden)
+        fex = self._fast_fpsi_error(e, ep)
+        # Zd_nom = A Z + B mu + ext (psi_star_dot); Zdot adds D d = [0; -G d].
+        Gm = G @ mu[3:]
+        top = (1.0 + self.K1) * ep - self.K2 * e + ps
+        Zd_nom = np.concatenate([
+            top, self._a21 * e + self._a22 * ep - self._k4b * ps + Gm + fex,
+        ])
+        if c.input_matrix == "coupled":
+            Zdot = Zd_nom.copy()
+            Zdot[3:] -= G @ d
+        else:
+            Zdot = np.concatenate([
+                top,
+                -(1.0 + self.K3) * e - self.K4 * ed + fex + Gm - G @ d,
+            ])
+        Psi = basis.psi_vector(Z, Zdot)
+        kap = float(
+            (Z**2 * self.theta).sum() + self._fast_cost(arg, th, mu)
+            - self.rho**2 * (d**2).sum()
+        )
+        residual = float(Psi @ w + kap)
+        if not learn or c.learning == "off":
+            wdot, rms = np.zeros(basis.NUM_WEIGHTS), 0.0
+        elif c.learning == "gauss_newton":
+            wdot, rms = self._fast_learn_gn(w, P, G)
+        else:
+            wdot, rms = self._learn(w, P, None, None, Psi, kap, stack)
+        if c.psi_star_dot:
+            Pd = basis.weights_to_matrix(wdot)
+            X = 2.0 * (P @ Zd_nom + Pd @ Z)
+            ud = X[:3] - self._k4b * X[3:]
+            psd = -self.vs * (1.0 - th[:3] ** 2) * ud * self._gi[:3]
+        else:
+            psd = np.zeros(3)
+        return ChocStep(
+            Z=Z, mu=mu, d_hat=d, wdot=wdot,
+            psi_star_dot=psd, bellman=np.array([residual, rms]), H=H,
+            Psi=Psi, kappa=kap, fex=fex,
+        )
+
+    def _fast_learn_gn(self, w, P, G):
+        """The Gauss-Newton branch of :meth:`_learn` (B, D through G)."""
+        c = self.c
+        VZ = 2.0 * (self.Zx @ P)
+        u = np.empty_like(VZ)
+        u[:, :3] = VZ[:, :3] - VZ[:, 3:] * self._k4b
+        u[:, 3:] = VZ[:, 3:] @ G
+        arg = u * self._gi + self.a0
+        th = np.tanh(arg)
+        mu = self.vr - self.vs * th
+        d = u[:, 3:] * (-1.0 / self._dden)
+        Zd = self._ZxA.copy()
+        Zd[:, :3] += mu[:, :3]
+        Zd[:, 3:] += (mu[:, 3:] - d) @ G.T - mu[:, :3] * self._k4b
+        Psix = Zd[:, basis.PI] * self._ZxPJ + self._ZxPI * Zd[:, basis.PJ]
+        kx = (
+            self._kx0 + self._fast_cost(arg, th, mu)
+            - self.rho**2 * (d**2).sum(axis=-1)
+        )
+        res = Psix @ w + kx
+        Ps = Psix * self.colscale
+        N = Ps.T @ Ps
+        N.flat[self._diag21] += c.gn_regularization * np.trace(N) / 21
+        step = np.linalg.solve(N, -(Ps.T @ res))
+        rms = np.sqrt(np.mean(res**2) / max(np.mean(kx**2), 1e-300))
+        return c.alpha * step * self.colscale, float(rms)
+
+    def _fast_tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):
+        ql = np.asarray(q, dtype=float).tolist()
+        vl = np.asarray(v, dtype=float).tolist()
+        n = model.bias_float(ql, vl, self._pl, MODEL_COULOMB_EPSILON)
+        h11, h22, h23, h33 = model.mass_terms_float(ql, self._pl)
+        e, ed = q - qr, v - qdr
+        fbar = -self.K3 * e - self.K4 * ed
+        if self.c.fpsi != "pd":
+            fbar = fbar + self._fast_fpsi_error(Z[:3], Z[3:])
+        mode = self.c.psi_ref_dot
+        if mode == "ddot_ref":
+            acc = qddr + fbar - e
+        else:
+            acc = qddr - self.K2 * ed + psi_star_dot + (1.0 + self.K1) * (
+                fbar - e
+            )
+        a0, a1, a2 = acc.tolist()
+        tau = np.array([
+            h11 * a0 + n[0], h22 * a1 + h23 * a2 + n[1],
+            h23 * a1 + h33 * a2 + n[2],
+        ])
+        if mode == "exact":
+            tau = tau + self.K1 * tau_star
+        return tau
+
+
+def _solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2):
+    """x with A x = b for a 3 x 3 A (Gaussian elimination, partial
+    pivoting, as LAPACK's gesv), on Python floats."""
+    # Column 0 pivot.
+    if abs(a10) > abs(a00) and abs(a10) >= abs(a20):
+        a00, a01, a02, b0, a10, a11, a12, b1 = (
+            a10, a11, a12, b1, a00, a01, a02, b0)
+    elif abs(a20) > abs(a00):
+        a00, a01, a02, b0, a20, a21, a22, b2 = (
+            a20, a21, a22, b2, a00, a01, a02, b0)
+    l1 = a10 / a00
+    l2 = a20 / a00
+    a11 -= l1 * a01
+    a12 -= l1 * a02
+    b1 -= l1 * b0
+    a21 -= l2 * a01
+    a22 -= l2 * a02
+    b2 -= l2 * b0
+    if abs(a21) > abs(a11):
+        a11, a12, b1, a21, a22, b2 = a21, a22, b2, a11, a12, b1
+    l3 = a21 / a11
+    a22 -= l3 * a12
+    b2 -= l3 * b1
+    x2 = b2 / a22
+    x1 = (b1 - a12 * x2) / a11
+    x0 = (b0 - a01 * x1 - a02 * x2) / a00
+    return x0, x1, x2

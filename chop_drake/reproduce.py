@@ -1,0 +1,183 @@
+"""``chop-drake reproduce --out DIR``: the paper's Section IV in one command.
+
+Runs the paper scenario for the default (repaired) CHOC, the ``paper``
+preset (the algorithm as printed) and RAC, plus a Riccati-started CHOC (for
+the learning curves) and a disturbed run started on the reference (for the
+L2 gain of Definition 2). Writes, per run, ``metrics.json`` and ``log.npz``;
+the figures fig04..fig13, ``learning_curves.png``, the diagram picture, and
+``report.md``. Everything is written to a temporary folder first and moved
+into place when complete.
+"""
+
+import copy
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from chop_drake.config import load_config
+from chop_drake.controllers import basis
+from chop_drake.controllers.choc_config import preset
+from chop_drake.metrics import claims_check
+from chop_drake.results import AtomicDir, write_run
+
+RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_l2")
+LABELS = {
+    "choc": "CHOC (default, zero start)",
+    "choc_paper": "CHOC (paper preset, as printed)",
+    "rac": "RAC (baseline)",
+    "choc_riccati": "CHOC (default, Riccati start)",
+    "choc_l2": "CHOC (default, sine disturbance, start on reference)",
+}
+
+
+def scenario_configs(duration=None):
+    """The configs of every run of ``reproduce``, by run name."""
+    base = load_config()
+    if duration is not None:
+        base.duration = duration
+    configs = {"choc": dataclasses.replace(base, initial_weights="zero")}
+    configs["choc_paper"] = dataclasses.replace(
+        base, choc=preset("paper"), initial_weights="zero"
+    )
+    # RAC's sgn(s) switching makes error-controlled steps crawl (over 10^5
+    # steps per simulated second); a fixed 1 ms RK2 step resolves it.
+    rac_sim = copy.copy(base.simulator)
+    rac_sim.integration_scheme = "runge_kutta2"
+    rac_sim.use_error_control = False
+    rac_sim.max_step_size = 1e-3
+    configs["rac"] = dataclasses.replace(
+        base, controller="rac", simulator=rac_sim
+    )
+    configs["choc_riccati"] = dataclasses.replace(
+        base, initial_weights="riccati"
+    )
+    from chop_drake.diagram import make_trajectory
+    from chop_drake.trajectory import joint_reference
+
+    q, qd, _, _ = joint_reference(make_trajectory(base), 0.0)
+    plant = dataclasses.replace(
+        base.plant, initial_state=list(q) + list(qd)
+    )
+    disturbance = dataclasses.replace(base.disturbance, kind="sine")
+    configs["choc_l2"] = dataclasses.replace(
+        base, plant=plant, disturbance=disturbance,
+        initial_weights="riccati",
+    )
+    return configs
+
+
+def l2_gain(log, law, t0=0.0):
+    """int (Z^T Theta Z + F(mu)) dt / int d^T d dt over t >= t0 (Def. 2)."""
+    t = log["t"]
+    m = t >= t0
+    Z = log["z"][m]
+    mu = np.concatenate([log["psi_star"], log["tau_star"]], axis=1)[m]
+    u = np.clip((mu - law.vr) / law.vs, -1 + 1e-15, 1 - 1e-15)
+    arg = -np.arctanh(u)
+    num = (Z**2 * law.theta).sum(axis=1) + law.cost(arg, mu)
+    den = (log["tau_d"][m] ** 2).sum(axis=1)
+    return float(np.trapezoid(num, t[m]) / np.trapezoid(den, t[m]))
+
+
+def learning_curve(log, law, every=0.5):
+    """Bellman error, weight norm and distance to the local Riccati weights.
+
+    Weights are compared in the Theta-balanced coordinates (w~_k = w_k
+    s_i s_j with Z = S xi), where the 21 weights are commensurate; the
+    Riccati weights are those of the linearized game at delta(t).
+    """
+    scale = law.S[basis.PI] * law.S[basis.PJ]
+    t = log["t"]
+    idx = np.unique(np.searchsorted(t, np.arange(0.0, t[-1], every)))
+    ws = log["weights"][idx] * scale
+    dist = []
+    for i, k in enumerate(idx):
+        wr = law.riccati_weights(log["delta"][k]) * scale
+        dist.append(np.linalg.norm(ws[i] - wr) / np.linalg.norm(wr))
+    return {
+        "t": t[idx], "bellman": log["bellman_error"][idx, 1],
+        "weight_norm": np.linalg.norm(ws, axis=1),
+        "riccati_distance": np.array(dist),
+    }
+
+
+def write_diagram_picture(config, out):
+    """diagram.svg via graphviz's ``dot`` if present, else diagram.dot."""
+    from chop_drake.diagram import build_diagram
+
+    dot = build_diagram(config).diagram.GetGraphvizString(max_depth=1)
+    (out / "diagram.dot").write_text(dot)
+    exe = shutil.which("dot")
+    if exe is None:
+        return "diagram.dot (install graphviz to render it: dot -Tsvg)"
+    for fmt in ("svg", "png"):
+        subprocess.run(
+            [exe, f"-T{fmt}", "-o", str(out / f"diagram.{fmt}"),
+             str(out / "diagram.dot")], check=True,
+        )
+    return "diagram.svg"
+
+
+def reproduce(out, force=False, duration=None, quiet=False):
+    """Runs everything; returns the CLI exit code (0 when all runs ok)."""
+    from chop_drake.controllers.choc import make_law
+    from chop_drake.figures import write_figures, write_learning_curves
+    from chop_drake.report import write_report
+    from chop_drake.simulation import simulate
+
+    configs = scenario_configs(duration)
+    results, metrics = {}, {}
+    status = 0
+    with AtomicDir(out, force=force) as tmp:
+        for name in RUNS:
+            config = configs[name]
+            if not quiet:
+                print(f"[{name}] {LABELS[name]}", file=sys.stderr)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                result = simulate(config, progress=not quiet)
+            results[name] = result
+            metrics[name] = write_run(tmp / name, result, config)
+            metrics[name]["claims"] = claims_check(
+                metrics[name], config.choc.nu1, config.choc.nu2,
+                config.chi1, config.chi2,
+            )
+            with open(tmp / name / "metrics.json", "w") as f:
+                json.dump(metrics[name], f, indent=2, sort_keys=True)
+            if result.status != "ok":
+                status = 1
+            if not quiet:
+                print(f"  {result.status}, {result.wall_time_s:.1f} s wall",
+                      file=sys.stderr)
+        change = configs["choc"].parameter_change
+        change_time = None if change is None else change.time
+        main = {LABELS[n]: results[n].log for n in ("choc", "choc_paper",
+                                                    "rac")}
+        figures = write_figures(main, Path(tmp), change_time,
+                                choc_name=LABELS["choc"])
+        law = make_law(configs["choc"])
+        curves = {
+            LABELS[n]: learning_curve(results[n].log, law)
+            for n in ("choc", "choc_riccati")
+        }
+        write_learning_curves(curves, Path(tmp) / "learning_curves.png",
+                              change_time)
+        l2_law = make_law(configs["choc_l2"])
+        gains = {
+            "l2_gain_whole_run": l2_gain(results["choc_l2"].log, l2_law),
+            "rho_squared": l2_law.rho**2,
+            "rho": l2_law.rho,
+            "gamma_star": l2_law.gamma_star,
+        }
+        picture = write_diagram_picture(configs["choc"], Path(tmp))
+        write_report(Path(tmp) / "report.md", metrics, LABELS, gains,
+                     figures, picture, configs)
+    if not quiet:
+        print(f"wrote {out}", file=sys.stderr)
+    return status

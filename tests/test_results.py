@@ -1,0 +1,151 @@
+"""AtomicDir: an output folder appears whole or not at all."""
+
+import os
+
+import pytest
+
+from chop_drake.results import AtomicDir, OutputExistsError, check_output_dir
+
+
+class _BoomError(Exception):
+    pass
+
+
+def _tree(folder):
+    """{relative path: content} of every file under ``folder``."""
+    out = {}
+    for root, _, files in os.walk(folder):
+        for name in files:
+            path = os.path.join(root, name)
+            with open(path) as f:
+                out[os.path.relpath(path, folder)] = f.read()
+    return out
+
+
+def _siblings(parent):
+    return sorted(p.name for p in parent.iterdir())
+
+
+def _write(folder, files):
+    for name, text in files.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+
+
+def test_success_appears_whole(tmp_path):
+    out = tmp_path / "run"
+    with AtomicDir(out) as tmp:
+        assert tmp.is_dir()
+        assert tmp.parent == tmp_path
+        _write(tmp, {"metrics.json": "{}", "sub/log.txt": "x"})
+        # Nothing is visible at the destination until the block ends.
+        assert not out.exists()
+    assert _tree(out) == {"metrics.json": "{}", "sub/log.txt": "x"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_creates_missing_parents(tmp_path):
+    out = tmp_path / "a" / "b" / "run"
+    with AtomicDir(out) as tmp:
+        _write(tmp, {"f": "1"})
+    assert _tree(out) == {"f": "1"}
+
+
+def test_relative_path(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with AtomicDir("run") as tmp:
+        _write(tmp, {"f": "1"})
+    assert _tree(tmp_path / "run") == {"f": "1"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_exception_leaves_nothing(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(_BoomError):
+        with AtomicDir(out) as tmp:
+            _write(tmp, {"metrics.json": "{}"})
+            raise _BoomError()
+    assert not out.exists()
+    assert _siblings(tmp_path) == []
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_exception_keeps_existing_content(tmp_path, force):
+    out = tmp_path / "run"
+    _write(out, {"metrics.json": "old", "log.npz": "old log"})
+    if not force:
+        # A non-empty folder without force is refused before anything runs.
+        with pytest.raises(OutputExistsError):
+            with AtomicDir(out, force=force):
+                pass
+    else:
+        with pytest.raises(_BoomError):
+            with AtomicDir(out, force=force) as tmp:
+                _write(tmp, {"metrics.json": "new"})
+                raise _BoomError()
+    assert _tree(out) == {"metrics.json": "old", "log.npz": "old log"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_keyboard_interrupt_cleans_up(tmp_path):
+    out = tmp_path / "run"
+    _write(out, {"f": "old"})
+    with pytest.raises(KeyboardInterrupt):
+        with AtomicDir(out, force=True) as tmp:
+            _write(tmp, {"f": "new"})
+            raise KeyboardInterrupt()
+    assert _tree(out) == {"f": "old"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_non_empty_folder_raises_without_force(tmp_path):
+    out = tmp_path / "run"
+    _write(out, {"f": "old"})
+    with pytest.raises(OutputExistsError, match="--force"):
+        with AtomicDir(out):
+            pytest.fail("the block must not run")
+    assert _tree(out) == {"f": "old"}
+    assert _siblings(tmp_path) == ["run"]
+    assert issubclass(OutputExistsError, FileExistsError)
+
+
+def test_non_empty_folder_replaced_with_force(tmp_path):
+    out = tmp_path / "run"
+    _write(out, {"old.txt": "old", "sub/old.txt": "old"})
+    with AtomicDir(out, force=True) as tmp:
+        _write(tmp, {"new.txt": "new"})
+        # The old content stays until the new one is complete.
+        assert _tree(out) == {"old.txt": "old", "sub/old.txt": "old"}
+    # Replaced, not merged, and no old or temporary folder is left.
+    assert _tree(out) == {"new.txt": "new"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_empty_existing_folder_needs_no_force(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    with AtomicDir(out) as tmp:
+        _write(tmp, {"f": "1"})
+    assert _tree(out) == {"f": "1"}
+    assert _siblings(tmp_path) == ["run"]
+
+
+def test_existing_file_is_refused_even_with_force(tmp_path):
+    out = tmp_path / "run"
+    out.write_text("not a folder")
+    for force in (False, True):
+        with pytest.raises(OutputExistsError, match="not a folder"):
+            with AtomicDir(out, force=force):
+                pass
+    assert out.read_text() == "not a folder"
+
+
+def test_check_output_dir(tmp_path):
+    check_output_dir(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    check_output_dir(tmp_path / "empty")
+    _write(tmp_path / "full", {"f": "1"})
+    with pytest.raises(OutputExistsError):
+        check_output_dir(tmp_path / "full")
+    check_output_dir(tmp_path / "full", force=True)
