@@ -15,6 +15,12 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from chop_drake.controllers.choc_config import PRESETS, ChocConfig, preset
 from chop_drake.controllers.rac import RacConfig
+from chop_drake.hardware import (
+    HARDWARE_PRESETS,
+    ActuatorFaultConfig,
+    HardwareConfig,
+    hardware_preset,
+)
 
 PAPER_OMEGA = 0.08 * math.pi  # rad/s, eq 57.
 
@@ -149,6 +155,13 @@ class Config:
     )
     # Stop with status "diverged" when the critic-weight norm exceeds this.
     max_weight_norm: float = 1.0e8
+    # Hardware effects of the sampled controller (variant zoh); all off by
+    # default, ``hardware: {preset: stm32}`` for the STM32F407 set-up.
+    hardware: HardwareConfig = dataclasses.field(
+        default_factory=HardwareConfig
+    )
+    # One joint's torque capacity reduced at a time (Remark 1), or null.
+    actuator_fault: typing.Optional[ActuatorFaultConfig] = None
 
 
 def load_config(path=None, data=None, validate=True):
@@ -166,7 +179,12 @@ def load_config(path=None, data=None, validate=True):
                 data = f.read()
         raw = _parse_yaml(data)
         _check_schema(raw, Config, "")
-        defaults = Config(choc=preset(_choc_preset_name(raw)))
+        defaults = Config(
+            choc=preset(_preset_name(raw, "choc", "default", PRESETS)),
+            hardware=hardware_preset(
+                _preset_name(raw, "hardware", "none", HARDWARE_PRESETS)
+            ),
+        )
         # An empty (or comment-only) document means "all defaults".
         config = yaml_load_typed(
             schema=Config, data=data if raw else "{}", defaults=defaults
@@ -198,17 +216,18 @@ def _parse_yaml(data):
     return {} if raw is None else raw
 
 
-def _choc_preset_name(raw):
-    """The ``choc.preset`` named in the YAML data (``default`` if absent)."""
+def _preset_name(raw, section, default, names):
+    """The ``<section>.preset`` named in the YAML data (``default`` if
+    absent)."""
     if not isinstance(raw, dict):
-        return "default"
-    choc = raw.get("choc")
-    if not isinstance(choc, dict) or "preset" not in choc:
-        return "default"
-    name = choc["preset"]
-    if name not in PRESETS:
+        return default
+    block = raw.get(section)
+    if not isinstance(block, dict) or "preset" not in block:
+        return default
+    name = block["preset"]
+    if name not in names:
         raise ValueError(
-            f"choc.preset = {name!r}: must be one of {list(PRESETS)}"
+            f"{section}.preset = {name!r}: must be one of {list(names)}"
         )
     return name
 

@@ -21,6 +21,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from chop_drake.controllers.saturation import make_physical_saturation
 from chop_drake.disturbance import DisturbanceSource
+from chop_drake.hardware import ActuatorFault, Encoder, PwmQuantizer
 from chop_drake.model import PAPER_PARAMS
 from chop_drake.plant import ScorbotPlant
 from chop_drake.trajectory import CircleTrajectory, IKTrajectorySource
@@ -116,10 +117,34 @@ def build_diagram(config):
     )
     traj.set_name("trajectory")
     state_port = plant.GetOutputPort("state")
-    ctrl = _add_controller(builder, config, state_port, traj)
+    sensed = state_port
+    hw = config.hardware
+    if config.variant == "zoh" and hw.any_sensor_effect:
+        encoder = builder.AddSystem(
+            Encoder(hw, config.sample_period, config.plant.initial_state)
+        )
+        encoder.set_name("encoder")
+        builder.Connect(state_port, encoder.GetInputPort("state"))
+        sensed = encoder.GetOutputPort("measured_state")
+    ctrl = _add_controller(builder, config, sensed, traj)
     limits = make_physical_saturation(builder, config.chi1, config.chi2)
     builder.Connect(ctrl.tau_cmd, limits.get_input_port(0))
-    builder.Connect(limits.get_output_port(0), plant.GetInputPort("tau"))
+    applied = limits.get_output_port(0)
+    if config.variant == "zoh" and hw.pwm_bits > 0:
+        pwm = builder.AddSystem(
+            PwmQuantizer(hw.pwm_bits, config.chi1, config.chi2)
+        )
+        pwm.set_name("pwm")
+        builder.Connect(applied, pwm.GetInputPort("tau_in"))
+        applied = pwm.GetOutputPort("tau")
+    if config.actuator_fault is not None:
+        fault = builder.AddSystem(
+            ActuatorFault(config.actuator_fault, config.chi1, config.chi2)
+        )
+        fault.set_name("actuator_fault")
+        builder.Connect(applied, fault.GetInputPort("tau_in"))
+        applied = fault.GetOutputPort("tau")
+    builder.Connect(applied, plant.GetInputPort("tau"))
     disturbance = None
     if config.disturbance.kind != "none":
         disturbance = builder.AddSystem(DisturbanceSource(config.disturbance))
@@ -133,7 +158,7 @@ def build_diagram(config):
         "delta_ref": traj.GetOutputPort("delta_ref"),
         "delta_ref_dot": traj.GetOutputPort("delta_ref_dot"),
         "p_desired": traj.GetOutputPort("p_desired"),
-        "tau": limits.get_output_port(0),
+        "tau": applied,
         "tau_cmd": ctrl.tau_cmd,
     }
     if disturbance is not None:

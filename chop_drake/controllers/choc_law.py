@@ -378,6 +378,22 @@ class ChocLaw:
         self._ZxPI = Zx[:, basis.PI]
         self._ZxPJ = Zx[:, basis.PJ]
         self._diag21 = np.arange(basis.NUM_WEIGHTS) * (basis.NUM_WEIGHTS + 1)
+        self._Zx2 = 2.0 * Zx
+        self._ZxPJc = self._ZxPJ * self.colscale
+        self._ZxPIc = self._ZxPI * self.colscale
+        self._sprod = self.S[basis.PI] * self.S[basis.PJ]
+        self._ones6, self._ones3 = np.ones(6), np.ones(3)
+        self._cost_c0 = float((self._cost_c1 * self._cost_a0).sum())
+        # W = [B / (2 gain r) | D / dden] and E = [B^T; D^T] less their
+        # H^-1 blocks (filled per evaluation).
+        W = np.zeros((6, 9))
+        W[:3, :3] = np.diag(self._gi[:3])
+        W[3:, :3] = np.diag(-self._k4b * self._gi[:3])
+        self._gn_W0 = W
+        E = np.zeros((9, 6))
+        E[:3, :3] = np.eye(3)
+        E[:3, 3:] = np.diag(-self._k4b)
+        self._gn_E0 = E
 
     def _fast_cost(self, arg, t, mu):
         """:meth:`cost` with tanh(arg) = t given (rows or one point)."""
@@ -509,31 +525,48 @@ class ChocLaw:
         )
 
     def _fast_learn_gn(self, w, P, G):
-        """The Gauss-Newton branch of :meth:`_learn` (B, D through G)."""
+        """The Gauss-Newton branch of :meth:`_learn` (B, D through G).
+
+        One product Zx (2P) W gives the tanh arguments (less a0) and d_hat
+        at all extrapolation states, with W = [B diag(1/(2 gain r)) |
+        D / dden]; one product [mu, d] E with E = [B^T; D^T] gives
+        Zdot - Zx A^T. The column scaling of the normal equations is folded
+        into the precomputed basis gathers.
+        """
         c = self.c
-        VZ = 2.0 * (self.Zx @ P)
-        u = np.empty_like(VZ)
-        u[:, :3] = VZ[:, :3] - VZ[:, 3:] * self._k4b
-        u[:, 3:] = VZ[:, 3:] @ G
-        arg = u * self._gi + self.a0
+        W = self._gn_W0.copy()
+        W[3:, 3:6] = G * self._gi[3:]
+        W[3:, 6:] = G * (-1.0 / self._dden)
+        Y = self._Zx2 @ (P @ W)
+        MD = np.empty((len(Y), 9))
+        arg = Y[:, :6] + self.a0
         th = np.tanh(arg)
-        mu = self.vr - self.vs * th
-        d = u[:, 3:] * (-1.0 / self._dden)
-        Zd = self._ZxA.copy()
-        Zd[:, :3] += mu[:, :3]
-        Zd[:, 3:] += (mu[:, 3:] - d) @ G.T - mu[:, :3] * self._k4b
-        Psix = Zd[:, basis.PI] * self._ZxPJ + self._ZxPI * Zd[:, basis.PJ]
-        kx = (
-            self._kx0 + self._fast_cost(arg, th, mu)
-            - self.rho**2 * (d**2).sum(axis=-1)
-        )
-        res = Psix @ w + kx
-        Ps = Psix * self.colscale
+        np.multiply(th, -self.vs, out=MD[:, :6])
+        MD[:, :6] += self.vr
+        MD[:, 6:] = Y[:, 6:]
+        E = self._gn_E0.copy()
+        E[3:6, 3:] = G.T
+        E[6:, 3:] = -G.T
+        Zd = self._ZxA + MD @ E
+        Ps = Zd[:, basis.PI] * self._ZxPJc + self._ZxPIc * Zd[:, basis.PJ]
+        d = MD[:, 6:]
+        if c.cost_form == "printed":
+            cost = self.cost(arg, MD[:, :6])
+        else:
+            F = arg * th
+            F -= _logcosh_fast(arg)
+            F *= self._cost_c1
+            F += self._cost_c2 * MD[:, :6]
+            cost = F @ self._ones6 - self._cost_c0
+        kx = self._kx0 + cost - self.rho**2 * ((d * d) @ self._ones3)
+        res = Ps @ (w * self._sprod) + kx
         N = Ps.T @ Ps
-        N.flat[self._diag21] += c.gn_regularization * np.trace(N) / 21
-        step = np.linalg.solve(N, -(Ps.T @ res))
-        rms = np.sqrt(np.mean(res**2) / max(np.mean(kx**2), 1e-300))
-        return c.alpha * step * self.colscale, float(rms)
+        N.flat[self._diag21] += (
+            c.gn_regularization / 21.0 * N.flat[self._diag21].sum()
+        )
+        step = _solve_spd(N, -(Ps.T @ res))
+        rms = math.sqrt((res @ res) / max(kx @ kx, 1e-300))
+        return c.alpha * step * self.colscale, rms
 
     def _fast_tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):
         ql = np.asarray(q, dtype=float).tolist()
@@ -559,6 +592,29 @@ class ChocLaw:
         if mode == "exact":
             tau = tau + self.K1 * tau_star
         return tau
+
+
+def _logcosh_fast(a):
+    """log cosh(a) = |a| + log1p(exp(-2|a|)) - log 2 (as _logcosh)."""
+    a = np.abs(a)
+    return a + np.log1p(np.exp(-2.0 * a)) - _LOG2
+
+
+_LOG2 = math.log(2.0)
+
+try:  # LAPACK's Cholesky solve without numpy.linalg's per-call overhead.
+    from scipy.linalg.lapack import dposv as _dposv
+except ImportError:  # pragma: no cover - scipy is optional
+    _dposv = None
+
+
+def _solve_spd(N, b):
+    """x with N x = b for a symmetric positive definite N."""
+    if _dposv is not None:
+        _, x, info = _dposv(N, b, lower=1)
+        if info == 0:
+            return x
+    return np.linalg.solve(N, b)
 
 
 def _solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2):

@@ -1,0 +1,243 @@
+"""Hardware effects of the STM32F407 set-up (Section IV-B) and faults.
+
+- :class:`Encoder`: sampled joint sensing with optical-encoder quantization
+  (counts per motor revolution times the 127.7:1 gear ratio), velocity by
+  finite differences of the quantized positions, and encoder dropout (the
+  position held for N samples).
+- :class:`PwmQuantizer`: the driver's PWM resolution on tau.
+- :class:`ActuatorFault`: one joint's torque capacity reduced from a given
+  time (Remark 1: a drive partly losing efficiency).
+
+Each is an option, off by default; ``hardware: {preset: stm32}`` turns on
+the first two and the computation delay and float32 arithmetic of
+:class:`chop_drake.controllers.discrete.DiscreteChoc`.
+"""
+
+import dataclasses
+import math
+import typing
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+GEAR_RATIO = 127.7
+HARDWARE_PRESETS = ("none", "stm32")
+_ONE_SHOT_PERIOD = 1.0e9
+
+
+@dataclasses.dataclass
+class EncoderDropoutConfig:
+    """The encoder's position held for ``samples`` samples from ``time``."""
+
+    # Start of the dropout (s).
+    time: float = 30.0
+    # Number of samples during which the last position is held.
+    samples: int = 5
+
+
+@dataclasses.dataclass
+class ActuatorFaultConfig:
+    """One joint's torque capacity scaled from ``time`` on."""
+
+    # Joint index 0, 1 or 2.
+    joint: int = 1
+    # Time of the fault (s).
+    time: float = 30.0
+    # Remaining fraction of [chi1, chi2] (0 < capacity <= 1).
+    capacity: float = 0.5
+
+
+@dataclasses.dataclass
+class HardwareConfig:
+    """Sampled-controller hardware effects (variant zoh only)."""
+
+    # stm32 | none: a preset the loader applies before the keys below.
+    preset: str = "none"
+    # Controller step in single precision (float32), as the FPU computes.
+    float32: bool = False
+    # Encoder counts per motor revolution; 0 = no quantization.
+    encoder_counts: int = 0
+    # Gear ratio between motor and joint (the paper's 127.7:1).
+    gear_ratio: float = GEAR_RATIO
+    # Velocity from finite differences of the (quantized) positions.
+    finite_difference_velocity: bool = False
+    # Computation delay in samples (0 or 1): the torque computed from
+    # sample k is applied at k + 1.
+    delay_samples: int = 0
+    # PWM/driver resolution in bits over [chi1, chi2]; 0 = ideal.
+    pwm_bits: int = 0
+    # Encoder dropout, or null.
+    encoder_dropout: typing.Optional[EncoderDropoutConfig] = None
+
+    @property
+    def any_sensor_effect(self):
+        return (self.encoder_counts > 0 or self.finite_difference_velocity
+                or self.encoder_dropout is not None)
+
+
+def stm32_preset():
+    """The STM32F407 + L298 + 127.7:1 encoder set-up of Section IV-B.
+
+    The paper does not give the encoder resolution nor the PWM resolution;
+    we take a 500-line quadrature encoder (2000 counts per motor turn) and
+    the STM32's 12-bit timer PWM.
+    """
+    return HardwareConfig(
+        preset="stm32", float32=True, encoder_counts=2000,
+        finite_difference_velocity=True, delay_samples=1, pwm_bits=12,
+    )
+
+
+def hardware_preset(name):
+    if name == "none":
+        return HardwareConfig()
+    if name == "stm32":
+        return stm32_preset()
+    raise ValueError(f"hardware.preset must be 'none' or 'stm32', got {name!r}")
+
+
+class Encoder(LeafSystem):
+    """Sampled joint sensor: quantization, finite-difference velocity and
+    dropout, with period T.
+
+    .. pydrake_system::
+
+        name: Encoder
+        input_ports:
+        - state
+        output_ports:
+        - measured_state
+
+    At each sample t_k the position is rounded to the encoder grid
+    2 pi / (counts * gear_ratio) rad (if counts > 0); during a dropout the
+    previous measured position is held; the velocity is the true one, or
+    (finite_difference_velocity) (q_k - q_{k-1}) / T. The output is held
+    between samples.
+    """
+
+    def __init__(self, config, sample_period, initial_state):
+        """
+        Args:
+            config: a :class:`HardwareConfig`.
+            sample_period: T (s).
+            initial_state: the plant's initial [delta; delta_dot] (6).
+        """
+        super().__init__()
+        self._c = config
+        self._T = float(sample_period)
+        self._step = (
+            2.0 * math.pi / (config.encoder_counts * config.gear_ratio)
+            if config.encoder_counts > 0 else 0.0
+        )
+        self._state = self.DeclareVectorInputPort(name="state", size=6)
+        x0 = np.zeros(7)
+        x0[:3] = self.quantize(np.asarray(initial_state[:3], dtype=float))
+        x0[3:6] = 0.0 if config.finite_difference_velocity else (
+            np.asarray(initial_state[3:6], dtype=float)
+        )
+        self._xd = self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._T, offset_sec=0.0, update=self.Sample,
+        )
+        self.DeclareVectorOutputPort(
+            name="measured_state", size=6, calc=self.CalcMeasured,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def quantize(self, q):
+        if self._step == 0.0:
+            return q
+        return np.round(q / self._step) * self._step
+
+    def in_dropout(self, t):
+        d = self._c.encoder_dropout
+        if d is None:
+            return False
+        return d.time <= t + 1e-12 < d.time + d.samples * self._T
+
+    def Sample(self, context, discrete_state):
+        x = self._state.Eval(context)
+        old = context.get_discrete_state(self._xd).value()
+        t = context.get_time()
+        q = old[:3] if self.in_dropout(t) else self.quantize(x[:3])
+        if self._c.finite_difference_velocity:
+            v = (q - old[:3]) / self._T if old[6] > 0 else np.zeros(3)
+        else:
+            v = x[3:]
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(
+            np.concatenate([q, v, [1.0]])
+        )
+
+    def CalcMeasured(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._xd).value()[:6])
+
+
+class PwmQuantizer(LeafSystem):
+    """Rounds tau to 2^bits levels over [chi1, chi2] (the driver's PWM).
+
+    .. pydrake_system::
+
+        name: PwmQuantizer
+        input_ports:
+        - tau_in
+        output_ports:
+        - tau
+    """
+
+    def __init__(self, bits, chi1, chi2):
+        """
+        Args:
+            bits: PWM resolution (> 0).
+            chi1, chi2: the torque range (N*m).
+        """
+        super().__init__()
+        self._lo = float(chi1)
+        self._lsb = (chi2 - chi1) / (2**bits - 1)
+        self._in = self.DeclareVectorInputPort(name="tau_in", size=3)
+        self.DeclareVectorOutputPort(name="tau", size=3, calc=self.CalcTau)
+
+    def CalcTau(self, context, output):
+        u = self._in.Eval(context)
+        output.SetFromVector(
+            self._lo + np.round((u - self._lo) / self._lsb) * self._lsb
+        )
+
+
+class ActuatorFault(LeafSystem):
+    """Clips one joint's torque to capacity * [chi1, chi2] from a time on.
+
+    .. pydrake_system::
+
+        name: ActuatorFault
+        input_ports:
+        - tau_in
+        output_ports:
+        - tau
+    """
+
+    def __init__(self, config, chi1, chi2):
+        """
+        Args:
+            config: an :class:`ActuatorFaultConfig`.
+            chi1, chi2: the healthy bounds (N*m).
+        """
+        super().__init__()
+        self._c = config
+        self._lo, self._hi = chi1, chi2
+        self._in = self.DeclareVectorInputPort(name="tau_in", size=3)
+        self._on = self.DeclareDiscreteState(BasicVector([0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=_ONE_SHOT_PERIOD, offset_sec=float(config.time),
+            update=self.Trip,
+        )
+        self.DeclareVectorOutputPort(name="tau", size=3, calc=self.CalcTau)
+
+    def Trip(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._on).SetFromVector([1.0])
+
+    def CalcTau(self, context, output):
+        u = np.array(self._in.Eval(context))
+        if context.get_discrete_state(self._on).GetAtIndex(0) > 0:
+            j, k = self._c.joint, self._c.capacity
+            u[j] = min(max(u[j], k * self._lo), k * self._hi)
+        output.SetFromVector(u)
