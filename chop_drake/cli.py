@@ -4,6 +4,8 @@
   ``DIR/metrics.json`` and ``DIR/log.npz``.
 - ``chop-drake reproduce --out DIR``: the paper scenario for the default
   CHOC, the printed (``paper``) preset and RAC, with figures and a report.
+- ``chop-drake sweep --out DIR``: the zoh CHOC over sample periods.
+- ``chop-drake bench``: the speed benchmark.
 
 Exit codes: 0 ok; 1 the run stopped early (diverged, integrator failure);
 2 bad input (config, arguments, output folder); 130 interrupted.
@@ -75,6 +77,12 @@ def cmd_bench(args):
     return bench_main(args)
 
 
+def cmd_sweep(args):
+    from chop_drake.sweep import main as sweep_main
+
+    return sweep_main(args)
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="chop-drake",
@@ -100,6 +108,19 @@ def make_parser():
                      help="shorter horizon for a quick look (s)")
     rep.add_argument("--quiet", action="store_true", help="no progress")
     rep.set_defaults(func=cmd_reproduce)
+
+    sweep = sub.add_parser("sweep", help="zoh CHOC over sample periods")
+    sweep.add_argument("--out", required=True, help="output folder")
+    sweep.add_argument("--force", action="store_true",
+                       help="replace a non-empty output folder")
+    sweep.add_argument("--config", default=None,
+                       help="base YAML config (default: the paper scenario)")
+    sweep.add_argument("--periods", type=float, nargs="*", default=None,
+                       help="sample periods in ms (default 1 2 5 10 20 50)")
+    sweep.add_argument("--duration", type=float, default=None,
+                       help="override the duration (s)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress")
+    sweep.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="speed benchmark")
     bench.add_argument("--repeat", type=int, default=3)

@@ -5,6 +5,8 @@
 kinematics and Jacobian solves of :mod:`chop_drake.kinematics`.
 """
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
@@ -17,6 +19,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from chop_drake.kinematics import (
     UnreachableTargetError,
+    _solve_jacobian,
     inverse_kinematics,
     joint_acceleration,
     joint_velocity,
@@ -223,6 +226,12 @@ class IKTrajectorySource(LeafSystem):
         return self._p_desired_port
 
     def _CalcReference(self, context, abstract_value):  # noqa: N802
+        if type(self._trajectory) is CircleTrajectory:
+            abstract_value.set_value(_circle_reference_fast(
+                self._trajectory, context.get_time(), self._params,
+                self._elbow, self._margin,
+            ))
+            return
         rows = joint_reference(
             self._trajectory,
             context.get_time(),
@@ -246,6 +255,51 @@ class IKTrajectorySource(LeafSystem):
 
     def CalcPDesired(self, context, output):  # noqa: N802
         output.SetFromVector(self._reference(context)[3])
+
+
+def _circle_reference_fast(traj, t, params, elbow, margin):
+    """:func:`joint_reference` of a CircleTrajectory on Python floats.
+
+    The same equations (eq 57, the analytic IK and the closed-form Jacobian
+    solves of :mod:`chop_drake.kinematics`) without numpy's per-call
+    overhead on 3-vectors; agrees with joint_reference to round-off.
+    """
+    w, r = traj.angular_frequency, traj.radius
+    cx, cy, cz = traj.center.tolist()
+    wt = w * t
+    s, c = math.sin(wt), math.cos(wt)
+    pos = [cx + r * s, cy + r * c, cz + r * 0.0]
+    vel = [r * w * c, -(r * w) * s, 0.0]
+    acc = [-(r * w * w) * s, -(r * w * w) * c, 0.0]
+    q = inverse_kinematics(pos, params, elbow=elbow, margin=margin, t=t)
+    qd = _solve_jacobian(q, vel, params, 1e-10)
+    # P_ddot - J_dot(q, qd) qd (kinematics.jacobian_dot, expanded).
+    if hasattr(params, "l1"):
+        le, l2, l3 = params.le, params.l2, params.l3
+    else:
+        le, l2, l3 = params[14], params[15], params[16]
+    q1, q2, q3 = q.tolist()
+    w1, w2, w3 = qd.tolist()
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s2, c2 = math.sin(q2), math.cos(q2)
+    s3, c3 = math.sin(q3), math.cos(q3)
+    rho = l3 * c3 + l2 * c2 + le
+    rho_dot = -l3 * s3 * w3 - l2 * s2 * w2
+    jd0 = (
+        (-rho_dot * s1 - rho * c1 * w1) * w1
+        + (-l2 * (c2 * c1 * w2 - s2 * s1 * w1)) * w2
+        + (-l3 * (c3 * c1 * w3 - s3 * s1 * w1)) * w3
+    )
+    jd1 = (
+        (rho_dot * c1 - rho * s1 * w1) * w1
+        + (-l2 * (c2 * s1 * w2 + s2 * c1 * w1)) * w2
+        + (-l3 * (c3 * s1 * w3 + s3 * c1 * w1)) * w3
+    )
+    jd2 = 0.0 * w1 + (-l2 * s2 * w2) * w2 + (-l3 * s3 * w3) * w3
+    qdd = _solve_jacobian(
+        q, [acc[0] - jd0, acc[1] - jd1, acc[2] - jd2], params, 1e-10
+    )
+    return np.array([q, qd, qdd, pos])
 
 
 def make_spline_trajectory_source(

@@ -44,7 +44,8 @@ def test_package_imported_from_site_packages():
         f"chop_drake imported from {package}, not from site-packages "
         f"{sorted(map(str, _site_dirs()))}; sys.path = {sys.path}"
     )
-    assert not package.is_relative_to(REPO), package
+    # Not the source package (the venv itself may live under the checkout).
+    assert not package.is_relative_to(REPO / "chop_drake"), package
 
 
 @expect_installed

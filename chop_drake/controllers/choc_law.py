@@ -8,6 +8,7 @@ reading is a field of :class:`ChocConfig`; this module implements each.
 
 import dataclasses
 import math
+from operator import mul as _mul
 
 import numpy as np
 
@@ -367,56 +368,54 @@ class ChocLaw:
         self._kc = 1.0 / (1.0 + self.K1)
         # M = Bc^T 2 P dZ / (2 gain r) = (P[:3, 3:] - K4 P[3:, 3:]) * _mfac.
         self._mfac = (-2.0 * self._kc)[None, :] * self._gi[:3, None]
+        # Python-float copies for the 6-vector algebra.
+        self._mfacl = self._mfac.tolist()
+        self._kcl, self._gil = self._kc.tolist(), self._gi.tolist()
+        self._k4bl, self._cbl = self._k4b.tolist(), self.cb.tolist()
+        self._K1l, self._K2l = self.K1.tolist(), self.K2.tolist()
+        self._K3l, self._K4l = self.K3.tolist(), self.K4.tolist()
+        self._thetal = self.theta.tolist()
         self._a21 = -(1.0 + self.K3) + self.K4 * self.K2
         self._a22 = -self.K4 * (1.0 + self.K1)
         self._cost_a0 = self.a0 * np.tanh(self.a0) - _logcosh(self.a0)
         self._cost_c1 = 2.0 * self.vs**2 * self.r
         self._cost_c2 = 2.0 * self.vs * self.r * self.a0
+        self._cost_a0 = float(self._cost_a0)
+        self._cost_c1l = self._cost_c1.tolist()
+        self._cost_c2l = self._cost_c2.tolist()
+        self._a21l = (-(1.0 + self.K3) + self.K4 * self.K2).tolist()
+        self._a22l = (-self.K4 * (1.0 + self.K1)).tolist()
         Zx = self.Zx
         self._ZxA = Zx @ self.A.T
         self._kx0 = (Zx**2 * self.theta).sum(axis=-1)
         self._ZxPI = Zx[:, basis.PI]
         self._ZxPJ = Zx[:, basis.PJ]
         self._diag21 = np.arange(basis.NUM_WEIGHTS) * (basis.NUM_WEIGHTS + 1)
-        self._Zx2 = 2.0 * Zx
-        self._ZxPJc = self._ZxPJ * self.colscale
-        self._ZxPIc = self._ZxPI * self.colscale
+        # Extrapolation states as columns (see _fast_learn_gn).
+        self._Zx2T = np.ascontiguousarray(2.0 * Zx.T)
+        self._AZx = np.ascontiguousarray(self._ZxA.T)
+        self._ZxPJc = np.ascontiguousarray((self._ZxPJ * self.colscale).T)
+        self._ZxPIc = np.ascontiguousarray((self._ZxPI * self.colscale).T)
         self._sprod = self.S[basis.PI] * self.S[basis.PJ]
         self._ones6, self._ones3 = np.ones(6), np.ones(3)
         self._cost_c0 = float((self._cost_c1 * self._cost_a0).sum())
-        # W = [B / (2 gain r) | D / dden] and E = [B^T; D^T] less their
+        self._cost_c1c = self._cost_c1[:, None]
+        self._cost_c2c = self._cost_c2[:, None]
+        # W = [B / (2 gain r) | D / dden] and E = [B | D] less their
         # H^-1 blocks (filled per evaluation).
         W = np.zeros((6, 9))
         W[:3, :3] = np.diag(self._gi[:3])
         W[3:, :3] = np.diag(-self._k4b * self._gi[:3])
         self._gn_W0 = W
-        E = np.zeros((9, 6))
+        E = np.zeros((6, 9))
         E[:3, :3] = np.eye(3)
-        E[:3, 3:] = np.diag(-self._k4b)
+        E[3:, :3] = np.diag(-self._k4b)
         self._gn_E0 = E
-
-    def _fast_cost(self, arg, t, mu):
-        """:meth:`cost` with tanh(arg) = t given (rows or one point)."""
-        if self.c.cost_form == "printed":
-            return self.cost(arg, mu)
-        F = self._cost_c1 * (
-            arg * t - _logcosh(arg) - self._cost_a0
-        ) + self._cost_c2 * mu
-        return F.sum(axis=-1)
-
-    def _fast_hinv(self, q):
-        """(H, G) at q: H (3 x 3) and G = diag(cb) H^-1."""
-        h11, h22, h23, h33 = model.mass_terms_float(q.tolist(), self._pl)
-        i11, i22, i23, i33 = model.mass_inverse_float(h11, h22, h23, h33)
-        H = np.array([[h11, 0.0, 0.0], [0.0, h22, h23], [0.0, h23, h33]])
-        G = np.array([[i11, 0.0, 0.0], [0.0, i22, i23], [0.0, i23, i33]])
-        G *= self.cb[:, None]
-        return H, G
 
     def _fast_fpsi_error(self, e, ep):
         if self.c.fpsi == "pd":
             return np.zeros(3)
-        el, epl = e.tolist(), ep.tolist()
+        el, epl = _floats(e), _floats(ep)
         h11, h22, h23, h33 = model.mass_terms_float(el, self._pl)
         n = model.bias_float(
             el, epl, self._pl, MODEL_COULOMB_EPSILON,
@@ -429,14 +428,32 @@ class ChocLaw:
         ])
 
     def _fast_psi_star(self, e, ed, P, ps):
-        """:meth:`solve_psi_star` (same iteration, same stopping rule)."""
-        kc = self._kc
-        Z0 = np.concatenate([e, (ed + self.K2 * e) * kc])
-        VZ = 2.0 * (Z0 @ P)
-        u0 = VZ[:3] - self._k4b * VZ[3:]
-        a0, a1, a2 = (u0 * self._gi[:3] + self.a0).tolist()
-        M = (P[:3, 3:] - self._k4b[:, None] * P[3:, 3:]) * self._mfac
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M.tolist()
+        """:meth:`solve_psi_star` (same iteration, same stopping rule) on
+        Python floats: e, ed (3) and P (6 x 6) as lists; returns a list.
+
+        The tanh argument of psi* is affine in psi*: a(ps) = a(0) + M ps
+        with the M of the reference (M = Bc^T 2 P dZ / (2 gain r)).
+        """
+        kc, K2, k4b, gi, mf = self._kcl, self._K2l, self._k4bl, self._gil, (
+            self._mfacl
+        )
+        Z0 = [e[0], e[1], e[2], (ed[0] + K2[0] * e[0]) * kc[0],
+              (ed[1] + K2[1] * e[1]) * kc[1], (ed[2] + K2[2] * e[2]) * kc[2]]
+        VZ = [2.0 * sum(map(_mul, row, Z0)) for row in P]
+        a00 = self.a0
+        a0 = (VZ[0] - k4b[0] * VZ[3]) * gi[0] + a00
+        a1 = (VZ[1] - k4b[1] * VZ[4]) * gi[1] + a00
+        a2 = (VZ[2] - k4b[2] * VZ[5]) * gi[2] + a00
+        P0, P1, P2, P3, P4, P5 = P
+        m00 = (P0[3] - k4b[0] * P3[3]) * mf[0][0]
+        m01 = (P0[4] - k4b[0] * P3[4]) * mf[0][1]
+        m02 = (P0[5] - k4b[0] * P3[5]) * mf[0][2]
+        m10 = (P1[3] - k4b[1] * P4[3]) * mf[1][0]
+        m11 = (P1[4] - k4b[1] * P4[4]) * mf[1][1]
+        m12 = (P1[5] - k4b[1] * P4[5]) * mf[1][2]
+        m20 = (P2[3] - k4b[2] * P5[3]) * mf[2][0]
+        m21 = (P2[4] - k4b[2] * P5[4]) * mf[2][1]
+        m22 = (P2[5] - k4b[2] * P5[5]) * mf[2][2]
         if ps is None:
             p0 = p1 = p2 = 0.0
         else:
@@ -463,108 +480,158 @@ class ChocLaw:
                 g0, g1, g2,
             )
             p0, p1, p2 = p0 - x0, p1 - x1, p2 - x2
-        return np.array([p0, p1, p2])
+        return [p0, p1, p2]
 
     def _fast_evaluate(self, q, v, qr, qdr, w, stack=(), ps=None,
                        learn=True):
+        """:meth:`_reference_evaluate` on Python floats (6-vectors) and
+        precomputed numpy terms (the Gauss-Newton learner)."""
         c = self.c
-        q = np.asarray(q, dtype=float)
-        e, ed = q - qr, v - qdr
-        H, G = self._fast_hinv(q)
-        P = basis.weights_to_matrix(w)
-        ps = self._fast_psi_star(e, ed, P, ps)
-        ep = (ed + self.K2 * e - ps) / (1.0 + self.K1)
-        Z = np.concatenate([e, ep])
-        VZ = 2.0 * (Z @ P)
-        u = np.empty(6)
-        u[:3] = VZ[:3] - self._k4b * VZ[3:]
-        u[3:] = VZ[3:] @ G
-        arg = u * self._gi + self.a0
-        th = np.tanh(arg)
-        mu = self.vr - self.vs * th
-        mu[:3] = ps
-        d = u[3:] * (-1.0 / self._dden)
-        fex = self._fast_fpsi_error(e, ep)
-        # Zd_nom = A Z + B mu + ext (psi_star_dot); Zdot adds D d = [0; -G d].
-        Gm = G @ mu[3:]
-        top = (1.0 + self.K1) * ep - self.K2 * e + ps
-        Zd_nom = np.concatenate([
-            top, self._a21 * e + self._a22 * ep - self._k4b * ps + Gm + fex,
-        ])
-        if c.input_matrix == "coupled":
-            Zdot = Zd_nom.copy()
-            Zdot[3:] -= G @ d
-        else:
-            Zdot = np.concatenate([
-                top,
-                -(1.0 + self.K3) * e - self.K4 * ed + fex + Gm - G @ d,
-            ])
-        Psi = basis.psi_vector(Z, Zdot)
-        kap = float(
-            (Z**2 * self.theta).sum() + self._fast_cost(arg, th, mu)
-            - self.rho**2 * (d**2).sum()
+        ql, vl = _floats(q), _floats(v)
+        qrl, qdrl = _floats(qr), _floats(qdr)
+        e = [ql[0] - qrl[0], ql[1] - qrl[1], ql[2] - qrl[2]]
+        ed = [vl[0] - qdrl[0], vl[1] - qdrl[1], vl[2] - qdrl[2]]
+        h11, h22, h23, h33 = model.mass_terms_float(ql, self._pl)
+        i11, i22, i23, i33 = model.mass_inverse_float(h11, h22, h23, h33)
+        cb0, cb1, cb2 = self._cbl
+        G00, G11, G12, G21, G22 = (
+            cb0 * i11, cb1 * i22, cb1 * i23, cb2 * i23, cb2 * i33
         )
-        residual = float(Psi @ w + kap)
+        Pm = basis.weights_to_matrix(w)
+        P = Pm.tolist()
+        psl = self._fast_psi_star(e, ed, P, ps)
+        K1, K2, K3, K4 = self._K1l, self._K2l, self._K3l, self._K4l
+        ep = [(ed[i] + K2[i] * e[i] - psl[i]) / (1.0 + K1[i])
+              for i in range(3)]
+        Z = e + ep
+        VZ = [2.0 * sum(map(_mul, row, Z)) for row in P]
+        k4b, gi, a0 = self._k4bl, self._gil, self.a0
+        u = [VZ[0] - k4b[0] * VZ[3], VZ[1] - k4b[1] * VZ[4],
+             VZ[2] - k4b[2] * VZ[5], VZ[3] * G00,
+             VZ[4] * G11 + VZ[5] * G21, VZ[4] * G12 + VZ[5] * G22]
+        arg = [u[k] * gi[k] + a0 for k in range(6)]
+        tanh = math.tanh
+        th = [tanh(a) for a in arg]
+        vs, vr = self.vs, self.vr
+        mu = psl + [vr - vs * th[3], vr - vs * th[4], vr - vs * th[5]]
+        dd = -1.0 / self._dden
+        d = [u[3] * dd, u[4] * dd, u[5] * dd]
+        if c.fpsi == "pd":
+            fex = [0.0, 0.0, 0.0]
+        else:
+            fex = self._fast_fpsi_error(e, ep).tolist()
+        Gm = [G00 * mu[3], G11 * mu[4] + G12 * mu[5],
+              G21 * mu[4] + G22 * mu[5]]
+        Gd = [G00 * d[0], G11 * d[1] + G12 * d[2], G21 * d[1] + G22 * d[2]]
+        a21, a22 = self._a21l, self._a22l
+        top = [(1.0 + K1[i]) * ep[i] - K2[i] * e[i] + psl[i]
+               for i in range(3)]
+        bot = [a21[i] * e[i] + a22[i] * ep[i] - k4b[i] * psl[i] + Gm[i]
+               + fex[i] for i in range(3)]
+        Zd_nom = top + bot
+        if self._coupled:
+            Zdot = top + [bot[i] - Gd[i] for i in range(3)]
+        else:
+            Zdot = top + [
+                -(1.0 + K3[i]) * e[i] - K4[i] * ed[i] + fex[i] + Gm[i]
+                - Gd[i] for i in range(3)
+            ]
+        Psi = [Zdot[i] * Z[j] + Z[i] * Zdot[j] for i, j in basis.PAIRS]
+        theta = self._thetal
+        if c.cost_form == "printed":
+            cost = float(self.cost(np.array(arg), np.array(mu)))
+        else:
+            c1, c2, ca0 = self._cost_c1l, self._cost_c2l, self._cost_a0
+            cost = 0.0
+            for k in range(6):
+                a = arg[k]
+                cost += c1[k] * (a * th[k] - _logcosh1(a) - ca0) + (
+                    c2[k] * mu[k]
+                )
+        kap = (
+            sum([theta[k] * Z[k] * Z[k] for k in range(6)]) + cost
+            - self.rho**2 * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        )
+        wl = w.tolist() if isinstance(w, np.ndarray) else list(w)
+        residual = sum(map(_mul, Psi, wl)) + kap
         if not learn or c.learning == "off":
             wdot, rms = np.zeros(basis.NUM_WEIGHTS), 0.0
         elif c.learning == "gauss_newton":
-            wdot, rms = self._fast_learn_gn(w, P, G)
+            wdot, rms = self._fast_learn_gn(
+                w, Pm, (G00, G11, G12, G21, G22)
+            )
         else:
-            wdot, rms = self._learn(w, P, None, None, Psi, kap, stack)
+            wdot, rms = self._learn(
+                w, Pm, None, None, np.array(Psi), kap, stack
+            )
         if c.psi_star_dot:
-            Pd = basis.weights_to_matrix(wdot)
-            X = 2.0 * (P @ Zd_nom + Pd @ Z)
-            ud = X[:3] - self._k4b * X[3:]
-            psd = -self.vs * (1.0 - th[:3] ** 2) * ud * self._gi[:3]
+            Pd = basis.weights_to_matrix(wdot).tolist()
+            X = [2.0 * (sum(map(_mul, P[k], Zd_nom))
+                        + sum(map(_mul, Pd[k], Z))) for k in range(6)]
+            psd = [-vs * (1.0 - th[i] * th[i]) * (X[i] - k4b[i] * X[3 + i])
+                   * gi[i] for i in range(3)]
         else:
-            psd = np.zeros(3)
+            psd = [0.0, 0.0, 0.0]
         return ChocStep(
-            Z=Z, mu=mu, d_hat=d, wdot=wdot,
-            psi_star_dot=psd, bellman=np.array([residual, rms]), H=H,
-            Psi=Psi, kappa=kap, fex=fex,
+            Z=np.array(Z), mu=np.array(mu), d_hat=np.array(d), wdot=wdot,
+            psi_star_dot=np.array(psd), bellman=np.array([residual, rms]),
+            H=np.array([[h11, 0.0, 0.0], [0.0, h22, h23], [0.0, h23, h33]]),
+            Psi=np.array(Psi), kappa=kap, fex=np.array(fex),
         )
 
     def _fast_learn_gn(self, w, P, G):
         """The Gauss-Newton branch of :meth:`_learn` (B, D through G).
 
-        One product Zx (2P) W gives the tanh arguments (less a0) and d_hat
-        at all extrapolation states, with W = [B diag(1/(2 gain r)) |
-        D / dden]; one product [mu, d] E with E = [B^T; D^T] gives
-        Zdot - Zx A^T. The column scaling of the normal equations is folded
-        into the precomputed basis gathers.
+        Extrapolation states are columns here (contiguous row slices). One
+        product W^T (2P) Zx^T gives the tanh arguments (less a0) and d_hat
+        at all of them, with W = [B diag(1/(2 gain r)) | D / dden]; one
+        product E [mu; d] with E = [B | D] gives Zdot - A Zx. The column
+        scaling of the normal equations is folded into the precomputed
+        basis gathers.
         """
         c = self.c
+        G00, G11, G12, G21, G22 = G
+        g3, g4, g5 = self._gil[3:]
+        dd = -1.0 / self._dden
         W = self._gn_W0.copy()
-        W[3:, 3:6] = G * self._gi[3:]
-        W[3:, 6:] = G * (-1.0 / self._dden)
-        Y = self._Zx2 @ (P @ W)
-        MD = np.empty((len(Y), 9))
-        arg = Y[:, :6] + self.a0
+        W[3:, 3:] = [
+            [G00 * g3, 0.0, 0.0, G00 * dd, 0.0, 0.0],
+            [0.0, G11 * g4, G12 * g5, 0.0, G11 * dd, G12 * dd],
+            [0.0, G21 * g4, G22 * g5, 0.0, G21 * dd, G22 * dd],
+        ]
+        Y = (P @ W).T @ self._Zx2T
+        arg = Y[:6]
+        if self.a0 != 0.0:
+            arg = arg + self.a0
         th = np.tanh(arg)
-        np.multiply(th, -self.vs, out=MD[:, :6])
-        MD[:, :6] += self.vr
-        MD[:, 6:] = Y[:, 6:]
+        MD = np.empty_like(Y)
+        mu = MD[:6]
+        np.multiply(th, -self.vs, out=mu)
+        mu += self.vr
+        d = MD[6:] = Y[6:]
         E = self._gn_E0.copy()
-        E[3:6, 3:] = G.T
-        E[6:, 3:] = -G.T
-        Zd = self._ZxA + MD @ E
-        Ps = Zd[:, basis.PI] * self._ZxPJc + self._ZxPIc * Zd[:, basis.PJ]
-        d = MD[:, 6:]
+        E[3:, 3:] = [
+            [G00, 0.0, 0.0, -G00, 0.0, 0.0],
+            [0.0, G11, G12, 0.0, -G11, -G12],
+            [0.0, G21, G22, 0.0, -G21, -G22],
+        ]
+        Zd = self._AZx + E @ MD
+        Ps = Zd[basis.PI] * self._ZxPJc + self._ZxPIc * Zd[basis.PJ]
         if c.cost_form == "printed":
-            cost = self.cost(arg, MD[:, :6])
+            cost = self.cost(arg.T, mu.T)
         else:
             F = arg * th
             F -= _logcosh_fast(arg)
-            F *= self._cost_c1
-            F += self._cost_c2 * MD[:, :6]
-            cost = F @ self._ones6 - self._cost_c0
-        kx = self._kx0 + cost - self.rho**2 * ((d * d) @ self._ones3)
-        res = Ps @ (w * self._sprod) + kx
-        N = Ps.T @ Ps
+            F *= self._cost_c1c
+            F += self._cost_c2c * mu
+            cost = self._ones6 @ F - self._cost_c0
+        kx = self._kx0 + cost - self.rho**2 * (self._ones3 @ (d * d))
+        res = (w * self._sprod) @ Ps + kx
+        N = Ps @ Ps.T
         N.flat[self._diag21] += (
             c.gn_regularization / 21.0 * N.flat[self._diag21].sum()
         )
-        step = _solve_spd(N, -(Ps.T @ res))
+        step = _solve_spd(N, -(Ps @ res))
         rms = math.sqrt((res @ res) / max(kx @ kx, 1e-300))
         return c.alpha * step * self.colscale, rms
 
@@ -592,6 +659,17 @@ class ChocLaw:
         if mode == "exact":
             tau = tau + self.K1 * tau_star
         return tau
+
+
+def _floats(x):
+    """A list of Python floats from an array or a sequence."""
+    return x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+
+
+def _logcosh1(a):
+    """log cosh(a) of one float (as _logcosh_fast)."""
+    a = abs(a)
+    return a + math.log1p(math.exp(-2.0 * a)) - _LOG2
 
 
 def _logcosh_fast(a):
