@@ -5,6 +5,7 @@
 - ``chop-drake reproduce --out DIR``: the paper scenario for the default
   CHOC, the printed (``paper``) preset and RAC, with figures and a report.
 - ``chop-drake sweep --out DIR``: the zoh CHOC over sample periods.
+- ``chop-drake ablate --out DIR``: each repair turned off, one at a time.
 - ``chop-drake bench``: the speed benchmark.
 
 Exit codes: 0 ok; 1 the run stopped early (diverged, integrator failure);
@@ -83,6 +84,12 @@ def cmd_sweep(args):
     return sweep_main(args)
 
 
+def cmd_ablate(args):
+    from chop_drake.ablation import main as ablate_main
+
+    return ablate_main(args)
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="chop-drake",
@@ -121,6 +128,19 @@ def make_parser():
                        help="override the duration (s)")
     sweep.add_argument("--quiet", action="store_true", help="no progress")
     sweep.set_defaults(func=cmd_sweep)
+
+    abl = sub.add_parser("ablate", help="each repair turned off, one by one")
+    abl.add_argument("--out", required=True, help="output folder")
+    abl.add_argument("--force", action="store_true",
+                     help="replace a non-empty output folder")
+    abl.add_argument("--config", default=None,
+                     help="base YAML config (default: the paper scenario)")
+    abl.add_argument("--names", nargs="*", default=None,
+                     help="ablations to run (default: all)")
+    abl.add_argument("--duration", type=float, default=None,
+                     help="override the duration (s)")
+    abl.add_argument("--quiet", action="store_true", help="no progress")
+    abl.set_defaults(func=cmd_ablate)
 
     bench = sub.add_parser("bench", help="speed benchmark")
     bench.add_argument("--repeat", type=int, default=3)

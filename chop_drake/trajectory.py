@@ -179,6 +179,8 @@ class IKTrajectorySource(LeafSystem):
         self._params = params
         self._elbow = elbow
         self._margin = margin
+        # Circle trajectories use _circle_reference_fast (same values).
+        self._fast = True
         self._reference_cache = self.DeclareCacheEntry(
             description="joint reference (delta, delta_dot, delta_ddot, P)",
             value_producer=ValueProducer(
@@ -226,7 +228,7 @@ class IKTrajectorySource(LeafSystem):
         return self._p_desired_port
 
     def _CalcReference(self, context, abstract_value):  # noqa: N802
-        if type(self._trajectory) is CircleTrajectory:
+        if self._fast and type(self._trajectory) is CircleTrajectory:
             abstract_value.set_value(_circle_reference_fast(
                 self._trajectory, context.get_time(), self._params,
                 self._elbow, self._margin,

@@ -138,8 +138,6 @@ def test_plant_float_path_matches_autodiff_path(eps):
     plant.GetInputPort("tau_d").FixValue(ctx, [0.01, 0.02, -0.01])
     fast = plant.EvalTimeDerivatives(ctx).CopyToVector()
     plant._is_float = False  # the generic (reference) path
-    ref = plant.EvalTimeDerivatives(plant.CreateDefaultContext()) if False \
-        else None
     ctx2 = plant.CreateDefaultContext()
     ctx2.SetContinuousState(x)
     plant.GetInputPort("tau").FixValue(ctx2, tau)
@@ -154,8 +152,9 @@ def test_plant_float_path_matches_autodiff_path(eps):
     got = [d.value() for d in ad.EvalTimeDerivatives(actx).CopyToVector()]
     np.testing.assert_allclose(fast, got, rtol=1e-12, atol=1e-15)
     # Linearize (AutoDiffXd through the scalar-generic path) still works.
+    plant = ScorbotPlant(coulomb_epsilon=eps)
     lin_ctx = plant.CreateDefaultContext()
-    lin_ctx.SetContinuousState([0.1, 0.4, -0.2, 0.3, -0.1, 0.2])
+    lin_ctx.SetContinuousState(x)
     plant.GetInputPort("tau").FixValue(lin_ctx, tau)
     lin = Linearize(
         plant, lin_ctx, input_port_index=plant.GetInputPort("tau").get_index(),

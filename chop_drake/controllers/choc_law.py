@@ -63,7 +63,8 @@ class ChocLaw:
             (tests/test_fast_path.py).
     """
 
-    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True):
+    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True,
+                 psi_star_solver="reference"):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -108,6 +109,10 @@ class ChocLaw:
         self.Zx = c.extrapolation_amplitude * np.array(X) * self.S
         self.colscale = 1.0 / (self.S[basis.PI] * self.S[basis.PJ])
         self.fast = bool(fast)
+        # EXPERIMENTAL (fast path only): "newton" iterates with the true
+        # derivative of g(psi*) = psi* - mu_psi (I + vs sech^2 M); the
+        # reference solve_psi_star uses I - vs sech^2 M.
+        self._exact_newton = psi_star_solver == "newton"
         self._init_fast()
 
     # -- the augmented system (12) ----------------------------------------
@@ -459,6 +464,7 @@ class ChocLaw:
         else:
             p0, p1, p2 = (float(x) for x in ps)
         vs, vr, tol = self.vs, self.vr, _NEWTON_TOL
+        sj = vs if self._exact_newton else -vs
         tanh = math.tanh
         for _ in range(_NEWTON_ITERATIONS):
             t0 = tanh(a0 + m00 * p0 + m01 * p1 + m02 * p2)
@@ -469,10 +475,11 @@ class ChocLaw:
             g2 = p2 - (vr - vs * t2)
             if abs(g0) < tol and abs(g1) < tol and abs(g2) < tol:
                 break
-            # (I + J) x = g with J = -vs sech^2(arg) M, as the reference.
-            s0 = -vs * (1.0 - t0 * t0)
-            s1 = -vs * (1.0 - t1 * t1)
-            s2 = -vs * (1.0 - t2 * t2)
+            # (I + J) x = g with J = -vs sech^2(arg) M, as the reference
+            # (the "newton" solver uses the derivative of g, J = +vs ...).
+            s0 = sj * (1.0 - t0 * t0)
+            s1 = sj * (1.0 - t1 * t1)
+            s2 = sj * (1.0 - t2 * t2)
             x0, x1, x2 = _solve3(
                 1.0 + s0 * m00, s0 * m01, s0 * m02,
                 s1 * m10, 1.0 + s1 * m11, s1 * m12,
