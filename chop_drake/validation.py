@@ -56,6 +56,8 @@ def validate_config(config):
         if not (math.isfinite(change.time) and change.time >= 0.0):
             _fail("parameter_change.time", change.time, "must be >= 0")
     _validate_choc(config)
+    _validate_rac(config)
+    _validate_hardware(config)
     _validate_initial_weights(config.initial_weights)
     for i, w in enumerate(config.windows):
         if len(w) != 2 or not w[0] < w[1]:
@@ -150,6 +152,86 @@ def _validate_choc(config):
     if c.rho is not None:
         _positive("choc.rho", c.rho)
     _positive("choc.alpha", c.alpha)
+    for name, choices in CHOC_CHOICES.items():
+        _choice(f"choc.{name}", getattr(c, name), choices)
+    if not 0 <= c.stack_size <= 21:
+        _fail("choc.stack_size", c.stack_size,
+              "must be in [0, 21] (the rank condition of eq 39)")
+    _positive("choc.record_period", c.record_period)
+    _positive("choc.extrapolation_amplitude", c.extrapolation_amplitude)
+    if not c.gn_regularization >= 0:
+        _fail("choc.gn_regularization", c.gn_regularization, "must be >= 0")
+    if c.learning == "paper" and c.tanh_gain == "rho" and c.rho is None:
+        _fail("choc.rho", c.rho, "tanh_gain 'rho' needs an explicit rho")
+
+
+CHOC_CHOICES = {
+    "preset": ("default", "paper"),
+    "tanh_gain": ("varsigma", "rho"),
+    "d_gain": ("rho_squared", "rho"),
+    "cost_form": ("integral", "printed"),
+    "fpsi": ("pd", "literal", "no_gravity"),
+    "input_matrix": ("paper", "coupled"),
+    "psi_ref_dot": ("nominal", "exact", "ddot_ref"),
+    "learning": ("paper", "gauss_newton", "off"),
+    "stack": ("recorded", "none"),
+    "stack_points": ("frozen", "recomputed"),
+}
+
+
+def _validate_rac(config):
+    r = config.rac
+    for name in ("K5", "K6"):
+        value = getattr(r, name)
+        _vector(f"rac.{name}", value, 3)
+        if min(value) <= 0:
+            _fail(f"rac.{name}", value,
+                  "must be positive definite (all diagonal entries > 0)")
+    if not r.K7 >= 0:
+        _fail("rac.K7", r.K7, "must be >= 0")
+    if r.num_centers < 1:
+        _fail("rac.num_centers", r.num_centers, "must be >= 1")
+    _positive("rac.width", r.width)
+    _positive("rac.gamma", r.gamma)
+    if not r.e_modification >= 0:
+        _fail("rac.e_modification", r.e_modification, "must be >= 0")
+    _choice("rac.switching", r.switching, ("sign", "tanh"))
+    _positive("rac.switching_width", r.switching_width)
+    _vector("rac.input_scale", r.input_scale, 5)
+    if min(r.input_scale) <= 0:
+        _fail("rac.input_scale", r.input_scale, "must be > 0")
+
+
+def _validate_hardware(config):
+    hw = config.hardware
+    _choice("hardware.preset", hw.preset, ("none", "stm32"))
+    if hw.encoder_counts < 0:
+        _fail("hardware.encoder_counts", hw.encoder_counts, "must be >= 0")
+    _positive("hardware.gear_ratio", hw.gear_ratio)
+    _choice("hardware.delay_samples", hw.delay_samples, (0, 1))
+    if not 0 <= hw.pwm_bits <= 24:
+        _fail("hardware.pwm_bits", hw.pwm_bits, "must be in [0, 24]")
+    d = hw.encoder_dropout
+    if d is not None:
+        if not d.time >= 0:
+            _fail("hardware.encoder_dropout.time", d.time, "must be >= 0")
+        if d.samples < 1:
+            _fail("hardware.encoder_dropout.samples", d.samples,
+                  "must be >= 1")
+    uses = (hw.float32 or hw.any_sensor_effect or hw.delay_samples
+            or hw.pwm_bits)
+    if uses and config.variant != "zoh":
+        _fail("hardware", hw.preset if hw.preset != "none" else "effects",
+              "hardware effects model the sampled controller: set "
+              "variant: zoh")
+    f = config.actuator_fault
+    if f is not None:
+        _choice("actuator_fault.joint", f.joint, (0, 1, 2))
+        if not 0 < f.capacity <= 1:
+            _fail("actuator_fault.capacity", f.capacity,
+                  "must be in (0, 1]")
+        if not f.time >= 0:
+            _fail("actuator_fault.time", f.time, "must be >= 0")
 
 
 def _validate_initial_weights(w):

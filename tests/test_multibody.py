@@ -169,7 +169,10 @@ def test_urdf_found_via_importlib_resources():
 def test_urdf_found_in_a_copied_package(tmp_path):
     """A non-editable install layout: chop_drake/models/ next to the code."""
     package = Path(multibody.__file__).parent
-    shutil.copytree(package, tmp_path / "chop_drake")
+    shutil.copytree(
+        package, tmp_path / "chop_drake",
+        ignore=shutil.ignore_patterns("models"),
+    )
     shutil.copytree(multibody.models_dir(), tmp_path / "chop_drake" / "models")
     code = "from chop_drake import multibody; print(multibody.models_dir())"
     out = subprocess.run(
