@@ -36,10 +36,10 @@ PAPER = "plant: {coulomb_epsilon: 0.01}\n"
 
 # name -> (yaml, duration s (full), duration s (quick)).
 CASES = {
-    "choc_continuous": (PAPER, 120.0, 10.0),
-    "choc_zoh": (PAPER + "variant: zoh\n", 120.0, 10.0),
+    "choc_continuous": (PAPER, 120.0, 5.0),
+    "choc_zoh": (PAPER + "variant: zoh\n", 120.0, 5.0),
     "rac_tanh": (
-        PAPER + "controller: rac\nrac: {switching: tanh}\n", 120.0, 10.0
+        PAPER + "controller: rac\nrac: {switching: tanh}\n", 120.0, 2.0
     ),
     # The paper's sgn switching chatters: the error-controlled integrator
     # takes ~2e5 steps per simulated second, so only a short run.
@@ -284,7 +284,10 @@ def accuracy(duration, windows="", yaml=PAPER):
         - np.hstack([tight.log["delta"][:n], tight.log["psi"][:n]])
     )
     rows = []
-    for a, b in zip(default.metrics["windows"], tight.metrics["windows"]):
+    pairs = zip(
+        default.metrics["windows"], tight.metrics["windows"], strict=True
+    )
+    for a, b in pairs:
         ea, eb = a["max_abs_joint_error_rad"], b["max_abs_joint_error_rad"]
         if ea is None or eb is None:
             continue

@@ -72,7 +72,7 @@ def ScorbotPlant_(T):
                     f"{parameter_change_factor}"
                 )
             self._params = params
-            self._is_float = T == float
+            self._is_float = T is float
             self._coulomb_epsilon = float(coulomb_epsilon)
             self._change_time = parameter_change_time
             self._change_factor = float(parameter_change_factor)

@@ -4,9 +4,13 @@ A run ends with one of these statuses:
 
 - ``ok``: reached ``config.duration``;
 - ``diverged``: a non-finite state, or a critic-weight norm above
-  ``config.max_weight_norm``; the run stops at that step;
+  ``config.max_weight_norm``; the run stops at that step (or at
+  ``Initialize``, for the initial weights). A non-finite state derivative
+  that makes the error-controlled integrator stall (it keeps shrinking the
+  step, the state stays finite) counts as a non-finite state;
 - ``integrator_failure``: Drake's integrator raised (e.g. step size below
-  its minimum);
+  its minimum), or it stalled (simulated time not advancing over
+  ``STALL_STEPS`` consecutive steps, while the dynamics stay finite);
 - ``interrupted``: SIGINT (Ctrl-C) during the run.
 
 In every case the log up to ``t_stop`` is kept.
@@ -18,12 +22,21 @@ import sys
 import time
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    Simulator,
+    SimulatorStatus,
+)
 from pydrake.systems.framework import EventStatus
 
 from chop_drake.controllers import basis
 from chop_drake.diagram import build_diagram, collect_log
 from chop_drake.metrics import compute_metrics
+
+# Consecutive steps without any progress of the simulated time after which
+# the run is declared stalled (Drake's error-controlled integrators can keep
+# rejecting steps whose error estimate is NaN without ever throwing).
+STALL_STEPS = 200
 
 
 @dataclasses.dataclass
@@ -56,6 +69,8 @@ class _Monitor:
         self.interrupted = False
         self._next_report = 0.0
         self._critic = handles.controller.systems.get("critic")
+        self._last_t = -np.inf
+        self._stalled = 0
 
     def __call__(self, root_context):
         t = root_context.get_time()
@@ -68,6 +83,10 @@ class _Monitor:
             self.status = "diverged"
             self.reason = f"non-finite state at t = {t:.4f} s"
             return EventStatus.ReachedTermination(None, self.reason)
+        self._stalled = self._stalled + 1 if t <= self._last_t else 0
+        self._last_t = max(t, self._last_t)
+        if self._stalled >= STALL_STEPS:
+            return self._stall(root_context, t)
         if self._critic is not None:
             ctx = self._critic.GetMyContextFromRoot(root_context)
             w = self._critic.get_weights(ctx)
@@ -89,6 +108,27 @@ class _Monitor:
             steps = 50 if tty else 10
             self._next_report = t + max(self.config.duration / steps, 0.1)
         return EventStatus.Succeeded()
+
+    def _stall(self, root_context, t):
+        try:
+            xdot = self.handles.diagram.EvalTimeDerivatives(
+                root_context
+            ).CopyToVector()
+        except RuntimeError:
+            xdot = np.array([np.nan])
+        if not np.all(np.isfinite(xdot)):
+            self.status = "diverged"
+            self.reason = (
+                f"non-finite state derivative at t = {t:.4f} s (the "
+                f"integrator stalled there)"
+            )
+        else:
+            self.status = "integrator_failure"
+            self.reason = (
+                f"integrator stalled at t = {t:.4f} s: no progress in "
+                f"{STALL_STEPS} steps"
+            )
+        return EventStatus.ReachedTermination(None, self.reason)
 
 
 def make_simulator(handles, config):
@@ -118,8 +158,13 @@ def simulate(config, progress=False, handles=None):
         previous = None
     start = time.perf_counter()
     try:
-        simulator.Initialize()
-        simulator.AdvanceTo(config.duration)
+        status = simulator.Initialize()
+        # The monitor also runs at Initialize (e.g. initial critic weights
+        # above max_weight_norm): then stop at t = 0.
+        if status.reason() != (
+            SimulatorStatus.ReturnReason.kReachedTerminationCondition
+        ):
+            simulator.AdvanceTo(config.duration)
     except RuntimeError as e:
         monitor.status = "integrator_failure"
         monitor.reason = f"{e}".splitlines()[0]

@@ -63,8 +63,7 @@ class ChocLaw:
             (tests/test_fast_path.py).
     """
 
-    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True,
-                 psi_star_solver="reference"):
+    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -109,10 +108,6 @@ class ChocLaw:
         self.Zx = c.extrapolation_amplitude * np.array(X) * self.S
         self.colscale = 1.0 / (self.S[basis.PI] * self.S[basis.PJ])
         self.fast = bool(fast)
-        # EXPERIMENTAL (fast path only): "newton" iterates with the true
-        # derivative of g(psi*) = psi* - mu_psi (I + vs sech^2 M); the
-        # reference solve_psi_star uses I - vs sech^2 M.
-        self._exact_newton = psi_star_solver == "newton"
         self._init_fast()
 
     # -- the augmented system (12) ----------------------------------------
@@ -225,7 +220,8 @@ class ChocLaw:
             if np.abs(g).max() < _NEWTON_TOL:
                 break
             J = -self.vs * (1.0 - np.tanh(arg[0, :3]) ** 2)[:, None] * M
-            ps = ps - np.linalg.solve(np.eye(3) + J, g)
+            # g'(ps) = I - d mu_psi / d ps = I - J.
+            ps = ps - np.linalg.solve(np.eye(3) - J, g)
         return ps
 
     # -- one evaluation --------------------------------------------------
@@ -464,7 +460,7 @@ class ChocLaw:
         else:
             p0, p1, p2 = (float(x) for x in ps)
         vs, vr, tol = self.vs, self.vr, _NEWTON_TOL
-        sj = vs if self._exact_newton else -vs
+        sj = vs
         tanh = math.tanh
         for _ in range(_NEWTON_ITERATIONS):
             t0 = tanh(a0 + m00 * p0 + m01 * p1 + m02 * p2)
@@ -475,8 +471,7 @@ class ChocLaw:
             g2 = p2 - (vr - vs * t2)
             if abs(g0) < tol and abs(g1) < tol and abs(g2) < tol:
                 break
-            # (I + J) x = g with J = -vs sech^2(arg) M, as the reference
-            # (the "newton" solver uses the derivative of g, J = +vs ...).
+            # (I - J) x = g with J = d mu_psi / d ps = -vs sech^2(arg) M.
             s0 = sj * (1.0 - t0 * t0)
             s1 = sj * (1.0 - t1 * t1)
             s2 = sj * (1.0 - t2 * t2)
