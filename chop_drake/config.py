@@ -91,8 +91,11 @@ class PlantConfig:
     # Drake's MultibodyPlant, friction added outside it).
     model: str = "analytic"
     # Coulomb friction: 0 keeps the paper's sgn(v) (eq 55); > 0 replaces it
-    # by tanh(v / coulomb_epsilon) (rad/s).
-    coulomb_epsilon: float = 0.0
+    # by tanh(v / coulomb_epsilon) (rad/s). The default 0.01 matches the
+    # controllers' nominal model; with sgn, error-controlled integrators
+    # shrink their steps at every velocity reversal (5x the cost) and the
+    # plant/model mismatch leaves about 1e-4 rad of error.
+    coulomb_epsilon: float = 0.01
     # Initial [delta (rad); delta_dot (rad/s)]; the paper's values.
     initial_state: list[float] = dataclasses.field(
         default_factory=lambda: [0.01, 0.01, 0.01, 0.0, 0.0, 0.0]
@@ -141,8 +144,9 @@ class Config:
     choc: ChocConfig = dataclasses.field(default_factory=ChocConfig)
     # RAC gains (see controllers/rac.py).
     rac: RacConfig = dataclasses.field(default_factory=RacConfig)
-    # Critic start: zero | riccati | a list of 21 weights.
-    initial_weights: typing.Union[list[float], str] = "riccati"
+    # Critic start: zero (the paper) | riccati (the linearized game's
+    # solution at delta(0)) | a list of 21 weights.
+    initial_weights: typing.Union[list[float], str] = "zero"
     # Drake integrator settings.
     simulator: SimulatorConfig = dataclasses.field(
         default_factory=_default_simulator

@@ -25,7 +25,7 @@ from chop_drake.trajectory import (
 )
 
 Q0 = np.array([0.01, 0.01, 0.01])
-FIELDS = ("Z", "mu", "d_hat", "psi_star_dot", "H", "Psi", "kappa", "fex")
+FIELDS = ("Z", "mu", "d_hat", "H", "Psi", "kappa", "fex")
 
 CONFIGS = {
     "default": ChocConfig(),
@@ -80,6 +80,8 @@ def test_law_fast_matches_reference(name):
         # wdot goes through the Gauss-Newton normal equations (condition
         # number ~1e7): round-off differences are amplified accordingly.
         assert _rel(a.wdot, b.wdot) < 1e-6
+        # psi_star_dot contains w_dot (the chain rule through the weights).
+        assert _rel(a.psi_star_dot, b.psi_star_dot) < 1e-6
         assert _rel(a.bellman, b.bellman) < 1e-6
         qddr = rng.normal(size=3)
         args = (q, v, qr, qdr, qddr, a.Z, a.mu[3:], a.psi_star_dot)

@@ -44,7 +44,8 @@ def psi_vector(Z, Zdot):
 
 def weights_to_matrix(w):
     """Symmetric P with w^T zeta(Z) = Z^T P Z."""
-    return np.asarray(w)[_INDEX] * _COEF
+    w = np.asarray(w)
+    return w[_INDEX] * _COEF.astype(w.dtype, copy=False)
 
 
 def matrix_to_weights(P):

@@ -18,10 +18,10 @@ from chop_drake.controllers.saturation import (
 )
 
 
-def make_law(config):
+def make_law(config, dtype=np.float64):
     """The ChocLaw of ``config`` (rho and the Riccati start at delta(0))."""
     q0 = np.asarray(config.plant.initial_state[:3], dtype=float)
-    return ChocLaw(config.choc, q0)
+    return ChocLaw(config.choc, q0, dtype=dtype)
 
 
 def add_choc(builder, config, state_port, traj_source):

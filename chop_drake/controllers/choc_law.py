@@ -28,7 +28,7 @@ _NEWTON_TOL = 1e-13
 
 
 def _logcosh(a):
-    return np.logaddexp(a, -a) - np.log(2.0)
+    return np.logaddexp(a, -a) - math.log(2.0)
 
 
 @dataclasses.dataclass
@@ -63,7 +63,8 @@ class ChocLaw:
             (tests/test_fast_path.py).
     """
 
-    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True):
+    def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True,
+                 dtype=np.float64):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -92,6 +93,7 @@ class ChocLaw:
             [np.diag(-K2), np.diag(1.0 + K1)],
             [np.diag(-(1.0 + K3) + K4 * K2), np.diag(-K4 * (1.0 + K1))],
         ])
+        self._A64, self._p64 = self.A, self.p
         q_init = np.asarray(q_init, dtype=float)
         A, B, D = self.linearization(q_init)
         self.gamma_star = gamma_star(A, B, D, self.theta, self.r_eff)
@@ -107,26 +109,40 @@ class ChocLaw:
         X += [E[i] - E[j] for i in range(6) for j in range(i + 1, 6)]
         self.Zx = c.extrapolation_amplitude * np.array(X) * self.S
         self.colscale = 1.0 / (self.S[basis.PI] * self.S[basis.PJ])
-        self.fast = bool(fast)
-        self._init_fast()
+        self.dtype = np.dtype(dtype)
+        self.fast = bool(fast) and self.dtype == np.float64
+        if self.fast:
+            self._init_fast()
+        if self.dtype != np.float64:
+            self._cast(self.dtype)
+
+    def _cast(self, dtype):
+        """Stores every run-time constant in ``dtype`` (float32: the STM32's
+        FPU), so that numpy keeps the whole evaluation in that precision.
+        The design-time computations (gamma*, Riccati) stay in float64."""
+        for name in ("K1", "K2", "K3", "K4", "r", "theta", "cb", "A", "S",
+                     "Zx", "colscale", "p"):
+            setattr(self, name, np.asarray(getattr(self, name), dtype=dtype))
+        for name in ("vs", "vr", "a0", "rho"):
+            setattr(self, name, dtype.type(getattr(self, name)))
 
     # -- the augmented system (12) ----------------------------------------
     def input_matrices(self, Hinv):
         """B (6 x 6, mu) and D (6 x 3, tau_d) of eq 12 at H^-1."""
-        B = np.zeros((6, 6))
+        B = np.zeros((6, 6), dtype=Hinv.dtype)
         B[:3, :3] = np.eye(3)
         if self.c.input_matrix == "coupled":
             B[3:, :3] = np.diag(-self.K4)
         B[3:, 3:] = Hinv * self.cb[:, None]
-        D = np.zeros((6, 3))
+        D = np.zeros((6, 3), dtype=Hinv.dtype)
         D[3:, :] = -Hinv * self.cb[:, None]
         return B, D
 
     def linearization(self, q):
         """(A, B, D) of the error system at pose q (nominal model)."""
-        Hinv = np.linalg.inv(model.mass_matrix(q, self.p))
+        Hinv = np.linalg.inv(model.mass_matrix(q, self._p64))
         B, D = self.input_matrices(Hinv)
-        return self.A, B, D
+        return self._A64, B, D
 
     def riccati_weights(self, q=None):
         """Critic weights of the linearized game's value at q (21)."""
@@ -158,15 +174,35 @@ class ChocLaw:
         VZ = 2.0 * Z @ P
         u = VZ @ B
         gain = self.vs if self.c.tanh_gain == "varsigma" else self.rho
-        arg = u / (2.0 * gain * self.r) + self.a0
-        mu = -self.vs * np.tanh(arg) + self.vr
+        delta = u / (2.0 * gain * self.r)
+        arg = delta + self.a0
+        mu = self._mu_of(delta, arg)
         dden = 2.0 * self.rho**2 if self.c.d_gain == "rho_squared" else (
             2.0 * self.rho
         )
         return mu, VZ @ D / dden, arg
 
+    def _mu_of(self, delta, arg):
+        """mu = varrho - varsigma tanh(arg), arg = a0 + delta, without the
+        cancellation of varrho against varsigma tanh(a0) near Z = 0:
+        tanh(arg) - tanh(a0) = sinh(delta) / (cosh(arg) cosh(a0))."""
+        vs, a0 = self.vs, self.a0
+        base = self.vr - vs * np.tanh(a0)  # 0 when recentred.
+        small = np.abs(delta) < 1.0
+        d = np.where(small, delta, 0.0)
+        near = np.sinh(d) / (np.cosh(np.where(small, arg, a0)) * np.cosh(a0))
+        far = np.tanh(arg) - np.tanh(a0)
+        return base - vs * np.where(small, near, far)
+
     def cost(self, arg, mu):
-        """F(mu) (eq 22 integrated; item 3), finite at the bounds."""
+        """F(mu) (eq 22 integrated; item 3), finite at the bounds.
+
+        F = 2 vs^2 sum_j r_j h(arg_j - a0), with
+        h(delta) = int_0^delta t sech^2(a0 + t) dt
+                 = delta tanh(arg) - (ln cosh(arg) - ln cosh(a0))
+        (this is item 3's 2 A tanh A - 2 ln cosh A, recentred). For small
+        |delta| the two terms cancel, so h uses its Taylor series there;
+        single precision needs it (the STM32 path)."""
         vs, r, a0 = self.vs, self.r, self.a0
         if self.c.cost_form == "printed":
             # Eq 23 as printed: 2 vs atanh(u)^T R (mu - vs) + vs^2 R ln(1-u^2)
@@ -175,11 +211,16 @@ class ChocLaw:
                 _logcosh(arg)
             )
             return F.sum(axis=-1)
-        F = 2.0 * vs**2 * r * (
-            arg * np.tanh(arg) - _logcosh(arg)
-            - (a0 * np.tanh(a0) - _logcosh(a0))
-        ) + 2.0 * vs * r * a0 * mu
-        return F.sum(axis=-1)
+        delta = arg - a0
+        t0 = np.tanh(a0)
+        s2 = 1.0 - t0 * t0
+        series = delta * delta * (
+            0.5 * s2 - (2.0 / 3.0) * s2 * t0 * delta
+            + (0.5 * s2 * t0 * t0 - 0.25 * s2 * s2) * delta * delta
+        )
+        exact = delta * np.tanh(arg) - (_logcosh(arg) - _logcosh(a0))
+        h = np.where(np.abs(delta) < 1e-2, series, exact)
+        return (2.0 * vs**2 * r * h).sum(axis=-1)
 
     def kappa(self, Z, arg, mu, d):
         """kappa = Z^T Theta Z + F(mu) - rho^2 d^T d (eq 39)."""
@@ -191,7 +232,7 @@ class ChocLaw:
     # -- eq 10's F_psi(e_delta, e_psi) (NOTES item 4) ----------------------
     def fpsi_error(self, e, ep):
         if self.c.fpsi == "pd":
-            return np.zeros(3)
+            return np.zeros(3, dtype=self.dtype)
         H = model.mass_matrix(e, self.p)
         n = model.coriolis_matrix(e, ep, self.p) @ ep + model.friction(
             ep, self.p, MODEL_COULOMB_EPSILON
@@ -207,8 +248,9 @@ class ChocLaw:
         Newton's method on the 3-dim fixed point, from ``ps`` (or 0).
         """
         K1, K2 = self.K1, self.K2
-        ps = np.zeros(3) if ps is None else np.array(ps, dtype=float)
-        dZ = np.zeros((6, 3))
+        dt = self.dtype
+        ps = np.zeros(3, dt) if ps is None else np.array(ps, dtype=dt)
+        dZ = np.zeros((6, 3), dtype=dt)
         dZ[3:] = -np.diag(1.0 / (1.0 + K1))
         gain = self.vs if self.c.tanh_gain == "varsigma" else self.rho
         M = (B[:, :3].T @ (2.0 * P) @ dZ) / (2.0 * gain * self.r[:3, None])
@@ -221,7 +263,7 @@ class ChocLaw:
                 break
             J = -self.vs * (1.0 - np.tanh(arg[0, :3]) ** 2)[:, None] * M
             # g'(ps) = I - d mu_psi / d ps = I - J.
-            ps = ps - np.linalg.solve(np.eye(3) - J, g)
+            ps = ps - np.linalg.solve(np.eye(3, dtype=dt) - J, g)
         return ps
 
     # -- one evaluation --------------------------------------------------
@@ -251,7 +293,7 @@ class ChocLaw:
         mu, d, arg = mu[0].copy(), d[0], arg[0]
         mu[:3] = ps
         fex = self.fpsi_error(e, ep)
-        ext = np.concatenate([np.zeros(3), fex])
+        ext = np.concatenate([np.zeros(3, dtype=self.dtype), fex])
         if c.input_matrix == "coupled":
             Zdot = self.A @ Z + B @ mu + D @ d + ext
         else:
@@ -267,7 +309,7 @@ class ChocLaw:
         if learn:
             wdot, rms = self._learn(w, P, B, D, Psi, kap, stack)
         else:
-            wdot, rms = np.zeros(basis.NUM_WEIGHTS), 0.0
+            wdot, rms = np.zeros(basis.NUM_WEIGHTS, dtype=self.dtype), 0.0
         # d/dt psi* by the chain rule through Z and w (psi_ref_dot, eq 10).
         if c.psi_star_dot:
             Pd = basis.weights_to_matrix(wdot)
@@ -278,7 +320,7 @@ class ChocLaw:
                 2.0 * gain * self.r[:3]
             )
         else:
-            psd = np.zeros(3)
+            psd = np.zeros(3, dtype=self.dtype)
         return ChocStep(
             Z=Z, mu=mu, d_hat=d, wdot=wdot,
             psi_star_dot=psd, bellman=np.array([residual, rms]), H=H,
@@ -288,7 +330,7 @@ class ChocLaw:
     def _learn(self, w, P, B, D, Psi, kap, stack):
         c = self.c
         if c.learning == "off":
-            return np.zeros(basis.NUM_WEIGHTS), 0.0
+            return np.zeros(basis.NUM_WEIGHTS, dtype=self.dtype), 0.0
         if c.learning == "paper":
             wdot = -c.alpha * Psi / (Psi @ Psi + 1.0) ** 2 * (Psi @ w + kap)
             res = [Psi @ w + kap]
@@ -305,9 +347,17 @@ class ChocLaw:
         kx = self.kappa(self.Zx, argx, mux, dx)
         res = Psix @ w + kx
         Ps = Psix * self.colscale
-        N = Ps.T @ Ps
-        N[np.diag_indices_from(N)] += c.gn_regularization * np.trace(N) / 21
-        step = np.linalg.solve(N, -Ps.T @ res)
+        if self.dtype == np.float64:
+            N = Ps.T @ Ps
+            N[np.diag_indices_from(N)] += (
+                c.gn_regularization * np.trace(N) / 21
+            )
+            step = np.linalg.solve(N, -Ps.T @ res)
+        else:
+            # The normal matrix squares the condition number of Ps (about
+            # 1e8 here), which single precision cannot hold: solve the same
+            # least-squares problem by an orthogonal factorization instead.
+            step = np.linalg.lstsq(Ps, -res, rcond=None)[0]
         rms = np.sqrt(np.mean(res**2) / max(np.mean(kx**2), 1e-300))
         return c.alpha * step * self.colscale, float(rms)
 
@@ -540,16 +590,7 @@ class ChocLaw:
             ]
         Psi = [Zdot[i] * Z[j] + Z[i] * Zdot[j] for i, j in basis.PAIRS]
         theta = self._thetal
-        if c.cost_form == "printed":
-            cost = float(self.cost(np.array(arg), np.array(mu)))
-        else:
-            c1, c2, ca0 = self._cost_c1l, self._cost_c2l, self._cost_a0
-            cost = 0.0
-            for k in range(6):
-                a = arg[k]
-                cost += c1[k] * (a * th[k] - _logcosh1(a) - ca0) + (
-                    c2[k] * mu[k]
-                )
+        cost = float(self.cost(np.array(arg), np.array(mu)))
         kap = (
             sum([theta[k] * Z[k] * Z[k] for k in range(6)]) + cost
             - self.rho**2 * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
@@ -605,11 +646,9 @@ class ChocLaw:
         arg = Y[:6]
         if self.a0 != 0.0:
             arg = arg + self.a0
-        th = np.tanh(arg)
         MD = np.empty_like(Y)
         mu = MD[:6]
-        np.multiply(th, -self.vs, out=mu)
-        mu += self.vr
+        mu[:] = self._mu_of(Y[:6], arg)
         d = MD[6:] = Y[6:]
         E = self._gn_E0.copy()
         E[3:, 3:] = [
@@ -619,14 +658,7 @@ class ChocLaw:
         ]
         Zd = self._AZx + E @ MD
         Ps = Zd[basis.PI] * self._ZxPJc + self._ZxPIc * Zd[basis.PJ]
-        if c.cost_form == "printed":
-            cost = self.cost(arg.T, mu.T)
-        else:
-            F = arg * th
-            F -= _logcosh_fast(arg)
-            F *= self._cost_c1c
-            F += self._cost_c2c * mu
-            cost = self._ones6 @ F - self._cost_c0
+        cost = self.cost(arg.T, mu.T)
         kx = self._kx0 + cost - self.rho**2 * (self._ones3 @ (d * d))
         res = (w * self._sprod) @ Ps + kx
         N = Ps @ Ps.T

@@ -12,6 +12,12 @@ periodic discrete update. At each sample t_k = k T:
 
 The held tau^a and tau* go through the same Remark 3 band and physical clip
 as the continuous variant (``saturation.add_choc_torque_path``).
+
+Hardware options (``hardware`` in the config): ``delay_samples: 1`` applies
+the torques computed from sample k at sample k+1 (zero torque during the
+first period); ``float32: true`` runs the step in single precision, as the
+STM32F407's FPU would (inputs and weights rounded to float32, every
+operation in float32; see ``ChocLaw(dtype=...)``).
 """
 
 import numpy as np
@@ -25,7 +31,11 @@ _PSI = slice(21, 24)
 _TAU_A = slice(24, 27)
 _TAU_STAR = slice(27, 30)
 _BELLMAN = slice(30, 32)
-_SIZE = 32
+# With a one-sample computation delay: the torques computed at t_k, applied
+# from t_{k+1}.
+_PEND_A = slice(32, 35)
+_PEND_STAR = slice(35, 38)
+_SIZE = 38
 
 
 class DiscreteChoc(LeafSystem):
@@ -48,17 +58,25 @@ class DiscreteChoc(LeafSystem):
         - bellman_error
     """
 
-    def __init__(self, law, initial_weights, sample_period):
+    def __init__(self, law, initial_weights, sample_period,
+                 delay_samples=0):
         """
         Args:
-            law: a :class:`chop_drake.controllers.choc_law.ChocLaw`.
+            law: a :class:`chop_drake.controllers.choc_law.ChocLaw` (its
+                ``dtype`` sets the arithmetic of the step).
             initial_weights: the 21 weights at t = 0.
             sample_period: T (s), > 0.
+            delay_samples: 0, or 1 for a one-sample computation delay.
         """
         super().__init__()
         if not sample_period > 0:
             raise ValueError(f"sample_period must be > 0, got {sample_period}")
+        if delay_samples not in (0, 1):
+            raise ValueError(
+                f"delay_samples must be 0 or 1, got {delay_samples}"
+            )
         self._law = law
+        self._delay = int(delay_samples)
         self._period = float(sample_period)
         self._state = self.DeclareVectorInputPort(name="state", size=6)
         self._ref = self.DeclareVectorInputPort(name="delta_ref", size=3)
@@ -111,16 +129,24 @@ class DiscreteChoc(LeafSystem):
     def step(self, xd, x, qr, qdr, qddr):
         """One sample: the next discrete state from the current one."""
         law = self._law
+        dt = law.dtype
+        xd = np.asarray(xd)
+        x, qr, qdr, qddr = (np.asarray(a, dtype=dt) for a in (x, qr, qdr,
+                                                               qddr))
         q, v = x[:3], x[3:]
-        w = xd[_W]
-        s = law.evaluate(q, v, qr, qdr, w, ps=xd[_PSI])
-        out = np.empty(_SIZE)
-        out[_W] = w + self._period * s.wdot
+        w = xd[_W].astype(dt)
+        s = law.evaluate(q, v, qr, qdr, w, ps=xd[_PSI].astype(dt))
+        tau_a = law.tau_a(q, v, qr, qdr, qddr, s.Z, s.mu[3:],
+                          s.psi_star_dot)
+        out = np.array(xd, dtype=float)
+        out[_W] = w + dt.type(self._period) * s.wdot
         out[_PSI] = s.mu[:3]
-        out[_TAU_A] = law.tau_a(q, v, qr, qdr, qddr, s.Z, s.mu[3:],
-                                s.psi_star_dot)
-        out[_TAU_STAR] = s.mu[3:]
         out[_BELLMAN] = s.bellman
+        if self._delay:
+            out[_TAU_A], out[_TAU_STAR] = xd[_PEND_A], xd[_PEND_STAR]
+            out[_PEND_A], out[_PEND_STAR] = tau_a, s.mu[3:]
+        else:
+            out[_TAU_A], out[_TAU_STAR] = tau_a, s.mu[3:]
         return out
 
     def Sample(self, context, discrete_state):
@@ -141,11 +167,12 @@ def add_discrete_choc(builder, config, state_port, traj_source):
     )
     from chop_drake.diagram import ControllerPorts
 
-    law = make_law(config)
+    hw = config.hardware
+    law = make_law(config, dtype=np.float32 if hw.float32 else np.float64)
     ctrl = builder.AddSystem(
         DiscreteChoc(
             law, law.initial_weights(config.initial_weights),
-            config.sample_period,
+            config.sample_period, delay_samples=hw.delay_samples,
         )
     )
     ctrl.set_name("critic")
