@@ -42,6 +42,9 @@ ABLATIONS = {
                      {"psi_star_dot": False}, {}),
     "riccati_start": ("critic started from the Riccati weights",
                       {}, {"initial_weights": "riccati"}),
+    "critic_pose_current": ("critic extrapolates at H(delta(t)) (weights "
+                            "follow the pose)",
+                            {"critic_pose": "current"}, {}),
 }
 
 

@@ -7,16 +7,26 @@
 - ``chop-drake sweep --out DIR``: the zoh CHOC over sample periods.
 - ``chop-drake ablate --out DIR``: each repair turned off, one at a time.
 - ``chop-drake bench``: the speed benchmark.
+- ``chop-drake faults --out DIR``: CHOC under each fault scenario.
+- ``chop-drake soak --out DIR``: a long zoh run with a random disturbance
+  and a load change every 100 s.
 
 Exit codes: 0 ok; 1 the run stopped early (diverged, integrator failure);
-2 bad input (config, arguments, output folder); 130 interrupted.
+2 bad input (config, arguments, output folder); 130 interrupted. A run that
+stops early (1, 130) still writes its results: they are the complete record
+of the run up to ``t_stop``.
 """
 
 import argparse
 import sys
 
 from chop_drake.config import ConfigError, load_config
-from chop_drake.results import AtomicDir, OutputExistsError, write_run
+from chop_drake.results import (
+    AtomicDir,
+    OutputExistsError,
+    check_output_dir,
+    write_run,
+)
 
 EXIT_OK = 0
 EXIT_STOPPED = 1
@@ -32,14 +42,48 @@ def _exit_code(status):
     return EXIT_STOPPED
 
 
+def load_with_duration(path, duration):
+    """load_config(path), with ``duration`` (if not None) overriding the
+    file's before the config is validated."""
+    from chop_drake.validation import validate_config
+
+    if duration is None:
+        return load_config(path=path)
+    config = load_config(path=path, validate=False)
+    config.duration = duration
+    try:
+        validate_config(config)
+    except ConfigError as e:
+        raise ConfigError(
+            f"{path} (with --duration {duration:g}): {e}"
+        ) from None
+    return config
+
+
+def build_checked(config, where):
+    """build_diagram(config); a config that passes validation but that the
+    diagram cannot be built from (e.g. no stabilizing Riccati solution for
+    initial_weights: riccati) raises ConfigError naming ``where``."""
+    import numpy as np
+
+    from chop_drake.diagram import build_diagram
+
+    try:
+        return build_diagram(config)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+        raise ConfigError(
+            f"{where}: cannot build the diagram: {type(e).__name__}: {e}"
+        ) from None
+
+
 def cmd_simulate(args):
     from chop_drake.simulation import simulate
 
-    config = load_config(path=args.config)
-    if args.duration is not None:
-        config.duration = args.duration
+    config = load_with_duration(args.config, args.duration)
+    check_output_dir(args.out, args.force)
+    handles = build_checked(config, args.config)
     with AtomicDir(args.out, force=args.force) as tmp:
-        result = simulate(config, progress=not args.quiet)
+        result = simulate(config, progress=not args.quiet, handles=handles)
         metrics = write_run(tmp, result, config)
     _print_summary(metrics)
     if result.status != "ok":
@@ -88,6 +132,18 @@ def cmd_ablate(args):
     from chop_drake.ablation import main as ablate_main
 
     return ablate_main(args)
+
+
+def cmd_faults(args):
+    from chop_drake.soak import faults_main
+
+    return faults_main(args)
+
+
+def cmd_soak(args):
+    from chop_drake.soak import main as soak_main
+
+    return soak_main(args)
 
 
 def make_parser():
@@ -148,6 +204,24 @@ def make_parser():
     bench.add_argument("--quick", action="store_true",
                        help="short scenarios only")
     bench.set_defaults(func=cmd_bench)
+
+    faults = sub.add_parser("faults", help="CHOC under each fault scenario")
+    faults.add_argument("--out", required=True, help="output folder")
+    faults.add_argument("--force", action="store_true",
+                        help="replace a non-empty output folder")
+    faults.add_argument("--duration", type=float, default=None,
+                        help="horizon of each run (s; default 120)")
+    faults.add_argument("--quiet", action="store_true", help="no progress")
+    faults.set_defaults(func=cmd_faults)
+
+    soak = sub.add_parser("soak", help="long zoh run, load change every 100 s")
+    soak.add_argument("--out", required=True, help="output folder")
+    soak.add_argument("--force", action="store_true",
+                      help="replace a non-empty output folder")
+    soak.add_argument("--duration", type=float, default=1000.0,
+                      help="simulated time (s; default 1000)")
+    soak.add_argument("--quiet", action="store_true", help="no progress")
+    soak.set_defaults(func=cmd_soak)
     return parser
 
 

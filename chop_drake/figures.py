@@ -111,7 +111,7 @@ def write_figures(runs, out, change_time=None, choc_name=None):
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, (t0, t1, label) in zip(
         axes, [(0.0, 10.0, "during learning (0-10 s)"),
-               (10.0, np.inf, "after convergence (t > 10 s)")]
+               (10.0, np.inf, "after convergence (t > 10 s)")], strict=False
     ):
         first = next(iter(runs.values()))
         m = (first["t"] >= t0) & (first["t"] <= t1)

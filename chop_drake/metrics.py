@@ -111,7 +111,7 @@ def claims_check(metrics, nu1, nu2, chi1, chi2):
     limits = [1.2e-3, 4e-3, 1.2e-3]
     ws_limits = [0.6e-3, 0.45e-3, 0.6e-3]
     rows = []
-    for entry, limit in zip(metrics["windows"], limits):
+    for entry, limit in zip(metrics["windows"], limits, strict=False):
         err = entry["max_abs_joint_error_rad"]
         if err is None:
             continue
@@ -127,7 +127,7 @@ def claims_check(metrics, nu1, nu2, chi1, chi2):
     first = metrics["windows"][0]
     if first["max_abs_workspace_error_m"] is not None:
         for axis, value, limit in zip(
-            "xyz", first["max_abs_workspace_error_m"], ws_limits
+            "xyz", first["max_abs_workspace_error_m"], ws_limits, strict=False
         ):
             rows.append({
                 "claim": (

@@ -180,7 +180,9 @@ def scorbot_urdf(params=PAPER_PARAMS, **kwargs):
         (arm[0], "body", f"{le!r} 0 {l1!r}", "0 -1 0"),
         (arm[1], "upper_arm", f"{l2!r} 0 0", "0 -1 0"),
     ]
-    for name, joint, (vis, parent, xyz, axis) in zip(LINKS, JOINTS, bodies):
+    for name, joint, (vis, parent, xyz, axis) in zip(
+        LINKS, JOINTS, bodies, strict=True
+    ):
         text.append(
             f'  <link name="{name}">\n'
             + _inertial(links[name])

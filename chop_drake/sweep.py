@@ -43,7 +43,8 @@ def run_sweep(periods_ms=DEFAULT_PERIODS_MS, duration=None, config=None,
         worst = max(finite) if finite else np.inf
         if r.status != "ok" or worst > UNSTABLE_RAD:
             verdict = "unstable"
-        elif all(e is None or e <= c for e, c in zip(errs, CLAIMS)):
+        elif all(e is None or e <= c
+                 for e, c in zip(errs, CLAIMS, strict=False)):
             verdict = "meets claims"
         else:
             verdict = "degraded"

@@ -29,9 +29,30 @@ def _vector(field, value, n):
         _fail(field, value, f"must be {n} finite numbers")
 
 
+def _finite(field, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        _fail(field, value, "must be a finite number")
+
+
 def _choice(field, value, choices):
     if value not in choices:
         _fail(field, value, f"must be one of {list(choices)}")
+
+
+# The smallest controller sample period of variant zoh (s): below it the
+# run is an event storm (and the paper's controller runs at 100 Hz).
+MIN_SAMPLE_PERIOD = 1.0e-4
+# At most this many log samples (duration / log_period): each is ~70
+# doubles, so 1e6 samples is ~0.5 GB of log.
+MAX_LOG_SAMPLES = 1_000_000
+# At most this many fixed integrator steps (duration / max_step_size,
+# use_error_control: false).
+MAX_FIXED_STEPS = 100_000_000
+# Relative tolerance of "sample_period is a multiple of max_step_size".
+MULTIPLE_RTOL = 1.0e-9
+# The fastest reference circle (rad/s): far beyond what the torque bounds
+# can follow; above it the integrator crawls.
+MAX_ANGULAR_FREQUENCY = 1.0e3
 
 
 def validate_config(config):
@@ -43,7 +64,21 @@ def validate_config(config):
     if config.sample_period > config.duration:
         _fail("sample_period", config.sample_period,
               f"must be <= duration ({config.duration})")
+    if config.variant == "zoh" and config.sample_period < MIN_SAMPLE_PERIOD:
+        _fail("sample_period", config.sample_period,
+              f"must be >= {MIN_SAMPLE_PERIOD:g} s for variant zoh")
     _positive("log_period", config.log_period)
+    if config.log_period > config.duration:
+        _fail("log_period", config.log_period,
+              f"must be <= duration ({config.duration})")
+    if config.duration / config.log_period > MAX_LOG_SAMPLES:
+        _fail("log_period", config.log_period,
+              f"duration / log_period = "
+              f"{config.duration / config.log_period:.3g} log samples; at "
+              f"most {MAX_LOG_SAMPLES:g} (raise log_period or shorten "
+              f"duration)")
+    _finite("chi1", config.chi1)
+    _finite("chi2", config.chi2)
     if not (config.chi1 < 0.0 < config.chi2):
         _fail("chi1, chi2", (config.chi1, config.chi2),
               "need chi1 < 0 < chi2")
@@ -63,12 +98,41 @@ def validate_config(config):
         if len(w) != 2 or not w[0] < w[1]:
             _fail(f"windows[{i}]", w, "must be [t0, t1] with t0 < t1")
     _positive("max_weight_norm", config.max_weight_norm)
+    _validate_simulator(config)
+
+
+def _validate_simulator(config):
     sim = config.simulator
     _choice("simulator.integration_scheme", sim.integration_scheme,
             GetIntegrationSchemes())
     _positive("simulator.max_step_size", sim.max_step_size)
     if sim.use_error_control:
         _positive("simulator.accuracy", sim.accuracy)
+    if sim.start_time != 0.0:
+        _fail("simulator.start_time", sim.start_time,
+              "must be 0 (a run covers [0, duration])")
+    rate = sim.target_realtime_rate
+    if not (math.isfinite(rate) and rate >= 0.0):
+        _fail("simulator.target_realtime_rate", rate,
+              "must be a finite number >= 0")
+    if sim.use_error_control:
+        return
+    steps = config.duration / sim.max_step_size
+    if steps > MAX_FIXED_STEPS:
+        _fail("simulator.max_step_size", sim.max_step_size,
+              f"fixed-step integration of duration {config.duration:g} s "
+              f"takes {steps:.3g} steps; at most {MAX_FIXED_STEPS:g}")
+    if config.variant == "zoh":
+        # Fixed steps must land on the sample times: T = n h.
+        ratio = config.sample_period / sim.max_step_size
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > MULTIPLE_RTOL * ratio:
+            _fail("sample_period, simulator.max_step_size",
+                  (config.sample_period, sim.max_step_size),
+                  "with fixed-step integration (use_error_control: false) "
+                  "the sample period cannot be represented against the "
+                  "integrator step: sample_period must be an integer "
+                  "multiple of max_step_size")
 
 
 def _validate_trajectory(config):
@@ -76,6 +140,9 @@ def _validate_trajectory(config):
     _vector("trajectory.center", t.center, 3)
     _positive("trajectory.radius", t.radius)
     _positive("trajectory.angular_frequency", t.angular_frequency)
+    if t.angular_frequency > MAX_ANGULAR_FREQUENCY:
+        _fail("trajectory.angular_frequency", t.angular_frequency,
+              f"must be <= {MAX_ANGULAR_FREQUENCY:g} rad/s")
     _choice("trajectory.elbow", t.elbow, ("up", "down"))
     from chop_drake.diagram import make_trajectory
     from chop_drake.kinematics import UnreachableTargetError
@@ -116,11 +183,15 @@ def _validate_disturbance(d):
             _fail("disturbance.frequency", d.frequency, "must be >= 0")
     if d.kind == "random":
         _positive("disturbance.bandwidth", d.bandwidth)
+        if not 0 <= d.seed < 2**63:
+            _fail("disturbance.seed", d.seed, "must be in [0, 2^63)")
         if min(d.amplitude) < 0:
             _fail("disturbance.amplitude", d.amplitude,
                   "is a standard deviation for kind random: must be >= 0")
-    if d.kind == "step" and not d.step_time >= 0:
-        _fail("disturbance.step_time", d.step_time, "must be >= 0")
+    if d.kind == "step" and not (
+            math.isfinite(d.step_time) and d.step_time >= 0):
+        _fail("disturbance.step_time", d.step_time,
+              "must be finite and >= 0")
 
 
 def _validate_choc(config):
@@ -159,7 +230,8 @@ def _validate_choc(config):
               "must be in [0, 21] (the rank condition of eq 39)")
     _positive("choc.record_period", c.record_period)
     _positive("choc.extrapolation_amplitude", c.extrapolation_amplitude)
-    if not c.gn_regularization >= 0:
+    if not (math.isfinite(c.gn_regularization)
+            and c.gn_regularization >= 0):
         _fail("choc.gn_regularization", c.gn_regularization, "must be >= 0")
     if c.learning == "paper" and c.tanh_gain == "rho" and c.rho is None:
         _fail("choc.rho", c.rho, "tanh_gain 'rho' needs an explicit rho")
@@ -176,6 +248,7 @@ CHOC_CHOICES = {
     "learning": ("paper", "gauss_newton", "off"),
     "stack": ("recorded", "none"),
     "stack_points": ("frozen", "recomputed"),
+    "critic_pose": ("current", "reference"),
 }
 
 
@@ -213,8 +286,9 @@ def _validate_hardware(config):
         _fail("hardware.pwm_bits", hw.pwm_bits, "must be in [0, 24]")
     d = hw.encoder_dropout
     if d is not None:
-        if not d.time >= 0:
-            _fail("hardware.encoder_dropout.time", d.time, "must be >= 0")
+        if not (math.isfinite(d.time) and d.time >= 0):
+            _fail("hardware.encoder_dropout.time", d.time,
+                  "must be finite and >= 0")
         if d.samples < 1:
             _fail("hardware.encoder_dropout.samples", d.samples,
                   "must be >= 1")
@@ -230,8 +304,8 @@ def _validate_hardware(config):
         if not 0 < f.capacity <= 1:
             _fail("actuator_fault.capacity", f.capacity,
                   "must be in (0, 1]")
-        if not f.time >= 0:
-            _fail("actuator_fault.time", f.time, "must be >= 0")
+        if not (math.isfinite(f.time) and f.time >= 0):
+            _fail("actuator_fault.time", f.time, "must be finite and >= 0")
 
 
 def _validate_initial_weights(w):

@@ -16,7 +16,7 @@ LIMITS = (1.2e-3, 4e-3, 1.2e-3)
 def _check(result, config):
     assert result.status == "ok", result.reason
     m = result.metrics
-    for window, limit in zip(m["windows"], LIMITS):
+    for window, limit in zip(m["windows"], LIMITS, strict=False):
         assert max(window["max_abs_joint_error_rad"]) <= limit, window
     assert config.chi1 <= m["tau_min"] and m["tau_max"] <= config.chi2
     assert config.choc.nu1 - 1e-12 <= m["tau_star_min"]

@@ -57,7 +57,7 @@ def test_paper_trajectory_continuous_on_default_branch():
     assert np.all(deltas[:, 1] > deltas[:, 2])  # elbow up.
     # Periodic: delta(25 s) = delta(0).
     np.testing.assert_allclose(deltas[2500], deltas[0], atol=1e-12)
-    for q, t in zip(deltas[::500], times[::500]):
+    for q, t in zip(deltas[::500], times[::500], strict=False):
         np.testing.assert_allclose(
             forward_kinematics(q), CircleTrajectory().position(t), atol=1e-12
         )
@@ -104,7 +104,7 @@ def test_ik_source_ports_and_values():
         np.testing.assert_allclose(p, traj.position(t), atol=1e-15)
         np.testing.assert_allclose(forward_kinematics(q), p, atol=1e-12)
         expected = joint_reference(traj, t)
-        for got, want in zip((q, qd, qdd, p), expected):
+        for got, want in zip((q, qd, qdd, p), expected, strict=False):
             np.testing.assert_allclose(got, want, atol=1e-15)
 
 
@@ -172,7 +172,7 @@ def test_spline_source_matches_analytic():
             continue
         got = _eval_all(spline, spline_context, t)
         want = _eval_all(analytic, analytic_context, t)
-        for g, w, tol in zip(got, want, tolerances):
+        for g, w, tol in zip(got, want, tolerances, strict=False):
             np.testing.assert_allclose(g, w, atol=tol)
 
 

@@ -19,9 +19,16 @@ from chop_drake.controllers.saturation import (
 
 
 def make_law(config, dtype=np.float64):
-    """The ChocLaw of ``config`` (rho and the Riccati start at delta(0))."""
+    """The ChocLaw of ``config`` (rho and the Riccati start at delta(0);
+    the critic's fixed pose, for critic_pose "reference", delta_ref(0))."""
+    from chop_drake.diagram import make_trajectory
+    from chop_drake.trajectory import joint_reference
+
     q0 = np.asarray(config.plant.initial_state[:3], dtype=float)
-    return ChocLaw(config.choc, q0, dtype=dtype)
+    q_ref0 = joint_reference(
+        make_trajectory(config), 0.0, elbow=config.trajectory.elbow
+    )[0]
+    return ChocLaw(config.choc, q0, dtype=dtype, q_critic=q_ref0)
 
 
 def add_choc(builder, config, state_port, traj_source):

@@ -98,6 +98,12 @@ class ChocConfig:
     stack_points: str = "recomputed"
     # recorded stack: period (s) of the event that considers a new point.
     record_period: float = 0.1
+    # Gauss-Newton learner: the pose whose H(delta) the extrapolation uses.
+    # "current": H(delta(t)), so the critic follows the local game solution
+    # along the circle (its weights move with the pose, period 25 s) |
+    # "reference": H(delta_ref(0)), fixed, so the weights settle to
+    # constants (the paper's Fig. 4).
+    critic_pose: str = "reference"
     # Gauss-Newton learner: amplitude of the extrapolation states in the
     # Theta-balanced coordinates (Z = Theta^-1/2 xi, |xi_i| = amplitude).
     extrapolation_amplitude: float = 1.0e-3

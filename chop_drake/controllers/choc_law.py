@@ -64,7 +64,7 @@ class ChocLaw:
     """
 
     def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True,
-                 dtype=np.float64):
+                 dtype=np.float64, q_critic=None):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -110,6 +110,17 @@ class ChocLaw:
         self.Zx = c.extrapolation_amplitude * np.array(X) * self.S
         self.colscale = 1.0 / (self.S[basis.PI] * self.S[basis.PJ])
         self.dtype = np.dtype(dtype)
+        self._tanh_a0 = math.tanh(self.a0)
+        # critic_pose "reference": the learner's B, D at a fixed pose.
+        self.q_critic = np.asarray(
+            q_init if q_critic is None else q_critic, dtype=float
+        )
+        Hc_inv = np.linalg.inv(model.mass_matrix(self.q_critic, self.p))
+        self._Bc, self._Dc = self.input_matrices(Hc_inv)
+        cbc = self.cb
+        self._Gc = (cbc[0] * Hc_inv[0, 0], cbc[1] * Hc_inv[1, 1],
+                    cbc[1] * Hc_inv[1, 2], cbc[2] * Hc_inv[2, 1],
+                    cbc[2] * Hc_inv[2, 2])
         self.fast = bool(fast) and self.dtype == np.float64
         if self.fast:
             self._init_fast()
@@ -184,15 +195,23 @@ class ChocLaw:
 
     def _mu_of(self, delta, arg):
         """mu = varrho - varsigma tanh(arg), arg = a0 + delta, without the
-        cancellation of varrho against varsigma tanh(a0) near Z = 0:
-        tanh(arg) - tanh(a0) = sinh(delta) / (cosh(arg) cosh(a0))."""
-        vs, a0 = self.vs, self.a0
-        base = self.vr - vs * np.tanh(a0)  # 0 when recentred.
-        small = np.abs(delta) < 1.0
-        d = np.where(small, delta, 0.0)
-        near = np.sinh(d) / (np.cosh(np.where(small, arg, a0)) * np.cosh(a0))
-        far = np.tanh(arg) - np.tanh(a0)
-        return base - vs * np.where(small, near, far)
+        cancellation of varrho against varsigma tanh(a0) near Z = 0, by
+        tanh(a0 + delta) - T = (1 - T^2) tanh(delta) / (1 + T tanh(delta))
+        with T = tanh(a0) (|T| < 1, so the denominator stays positive)."""
+        T = np.tanh(self.a0)
+        t = np.tanh(delta)
+        return (self.vr - self.vs * T) - self.vs * (1.0 - T * T) * t / (
+            1.0 + T * t
+        )
+
+    def _h_series(self, delta):
+        """h(delta) = int_0^delta t sech^2(a0 + t) dt to O(delta^6)."""
+        T = math.tanh(self.a0)
+        S = 1.0 - T * T
+        c2, c3 = 0.5 * S, -(2.0 / 3.0) * S * T
+        c4 = S * (6.0 * T * T - 2.0) / 8.0
+        c5 = S * T * (16.0 - 24.0 * T * T) / 30.0
+        return delta * delta * (c2 + delta * (c3 + delta * (c4 + delta * c5)))
 
     def cost(self, arg, mu):
         """F(mu) (eq 22 integrated; item 3), finite at the bounds.
@@ -212,14 +231,13 @@ class ChocLaw:
             )
             return F.sum(axis=-1)
         delta = arg - a0
-        t0 = np.tanh(a0)
-        s2 = 1.0 - t0 * t0
-        series = delta * delta * (
-            0.5 * s2 - (2.0 / 3.0) * s2 * t0 * delta
-            + (0.5 * s2 * t0 * t0 - 0.25 * s2 * s2) * delta * delta
-        )
-        exact = delta * np.tanh(arg) - (_logcosh(arg) - _logcosh(a0))
-        h = np.where(np.abs(delta) < 1e-2, series, exact)
+        series = self._h_series(delta)
+        cut = 1e-2 if self.dtype == np.float32 else 2e-3
+        if np.abs(delta).max() < cut:
+            h = series
+        else:
+            exact = delta * np.tanh(arg) - (_logcosh(arg) - _logcosh(a0))
+            h = np.where(np.abs(delta) < cut, series, exact)
         return (2.0 * vs**2 * r * h).sum(axis=-1)
 
     def kappa(self, Z, arg, mu, d):
@@ -307,7 +325,10 @@ class ChocLaw:
         kap = float(self.kappa(Z, arg, mu, d))
         residual = float(Psi @ w + kap)
         if learn:
-            wdot, rms = self._learn(w, P, B, D, Psi, kap, stack)
+            Bl, Dl = (B, D) if c.critic_pose == "current" else (
+                self._Bc.astype(self.dtype), self._Dc.astype(self.dtype)
+            )
+            wdot, rms = self._learn(w, P, Bl, Dl, Psi, kap, stack)
         else:
             wdot, rms = np.zeros(basis.NUM_WEIGHTS, dtype=self.dtype), 0.0
         # d/dt psi* by the chain rule through Z and w (psi_ref_dot, eq 10).
@@ -561,11 +582,16 @@ class ChocLaw:
         u = [VZ[0] - k4b[0] * VZ[3], VZ[1] - k4b[1] * VZ[4],
              VZ[2] - k4b[2] * VZ[5], VZ[3] * G00,
              VZ[4] * G11 + VZ[5] * G21, VZ[4] * G12 + VZ[5] * G22]
-        arg = [u[k] * gi[k] + a0 for k in range(6)]
+        dl = [u[k] * gi[k] for k in range(6)]
+        arg = [dl[k] + a0 for k in range(6)]
         tanh = math.tanh
         th = [tanh(a) for a in arg]
         vs, vr = self.vs, self.vr
-        mu = psl + [vr - vs * th[3], vr - vs * th[4], vr - vs * th[5]]
+        # mu = vr - vs tanh(arg) without cancellation (see _mu_of).
+        T = self._tanh_a0
+        base, gain = vr - vs * T, vs * (1.0 - T * T)
+        td = [tanh(dl[k]) for k in range(3, 6)]
+        mu = psl + [base - gain * t / (1.0 + T * t) for t in td]
         dd = -1.0 / self._dden
         d = [u[3] * dd, u[4] * dd, u[5] * dd]
         if c.fpsi == "pd":
@@ -600,9 +626,10 @@ class ChocLaw:
         if not learn or c.learning == "off":
             wdot, rms = np.zeros(basis.NUM_WEIGHTS), 0.0
         elif c.learning == "gauss_newton":
-            wdot, rms = self._fast_learn_gn(
-                w, Pm, (G00, G11, G12, G21, G22)
+            G = (G00, G11, G12, G21, G22) if c.critic_pose == "current" else (
+                self._Gc
             )
+            wdot, rms = self._fast_learn_gn(w, Pm, G)
         else:
             wdot, rms = self._learn(
                 w, Pm, None, None, np.array(Psi), kap, stack
@@ -646,6 +673,7 @@ class ChocLaw:
         arg = Y[:6]
         if self.a0 != 0.0:
             arg = arg + self.a0
+        np.tanh(arg)
         MD = np.empty_like(Y)
         mu = MD[:6]
         mu[:] = self._mu_of(Y[:6], arg)

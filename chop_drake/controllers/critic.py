@@ -121,7 +121,7 @@ class ChocCritic(LeafSystem):
             return ()
         stack = context.get_abstract_state(self._stack_index).get_value()
         if self._law.c.stack_points == "frozen":
-            return list(zip(stack.Psi, stack.kappa))
+            return list(zip(stack.Psi, stack.kappa, strict=False))
         pairs = []
         for q, v, qr, qdr in stack.states:
             s = self._law.evaluate(q, v, qr, qdr, w, learn=False)
