@@ -90,7 +90,9 @@ def learning_curve(log, law, every=0.5):
 
     Weights are compared in the Theta-balanced coordinates (w~_k = w_k
     s_i s_j with Z = S xi), where the 21 weights are commensurate; the
-    Riccati weights are those of the linearized game at delta(t).
+    Riccati weights are those of the linearized game at the pose the critic
+    extrapolates at: delta_ref(0) (critic_pose "reference") or delta(t)
+    ("current").
     """
     scale = law.S[basis.PI] * law.S[basis.PJ]
     t = log["t"]
@@ -98,7 +100,9 @@ def learning_curve(log, law, every=0.5):
     ws = log["weights"][idx] * scale
     dist = []
     for i, k in enumerate(idx):
-        wr = law.riccati_weights(log["delta"][k]) * scale
+        pose = (law.q_critic if law.c.critic_pose == "reference"
+                else log["delta"][k])
+        wr = law.riccati_weights(pose) * scale
         dist.append(np.linalg.norm(ws[i] - wr) / np.linalg.norm(wr))
     return {
         "t": t[idx], "bellman": log["bellman_error"][idx, 1],
