@@ -26,8 +26,11 @@ ABLATIONS = {
                      {"input_matrix": "paper"}, {}),
     "K1": ("K1 = 10 (the paper)", {"K1": [10.0] * 3}, {}),
     "tau_a_band": ("Remark 3 band with tanh(1)", {"tau_a_band": "paper"}, {}),
+    # Eq 39 with the Bryson weights is stiff (kappa ~ 1e6 |Z|^2): an
+    # error-controlled integrator crawls, so this row uses fixed 1 ms RK3.
     "learning": ("eq 39 normalized gradient with a recorded stack",
-                 {"learning": "paper", "alpha": 100.0}, {}),
+                 {"learning": "paper", "alpha": 100.0},
+                 {"simulator": "fixed_1ms"}),
     "learning_off": ("no learning (weights stay at their start)",
                      {"learning": "off"}, {}),
     "fpsi_literal": ("F_psi(e_delta, e_psi) literal (gravity included)",
@@ -51,6 +54,13 @@ ABLATIONS = {
 def ablation_config(base, name):
     """``base`` with ablation ``name`` applied."""
     _, choc_changes, top = ABLATIONS[name]
+    top = dict(top)
+    if top.get("simulator") == "fixed_1ms":
+        sim = copy.copy(base.simulator)
+        sim.integration_scheme = "runge_kutta3"
+        sim.use_error_control = False
+        sim.max_step_size = 1e-3
+        top["simulator"] = sim
     choc = dataclasses.replace(copy.deepcopy(base.choc), **choc_changes)
     return dataclasses.replace(base, choc=choc, **top)
 

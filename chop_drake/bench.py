@@ -37,6 +37,11 @@ PAPER = "plant: {coulomb_epsilon: 0.01}\n"
 # name -> (yaml, duration s (full), duration s (quick)).
 CASES = {
     "choc_continuous": (PAPER, 120.0, 5.0),
+    # Fixed-step RK3 at the default max step (no error control).
+    "choc_continuous_rk3_fixed": (
+        PAPER + "simulator: {integration_scheme: runge_kutta3, "
+        "use_error_control: false, max_step_size: 0.01}\n", 120.0, 5.0,
+    ),
     "choc_zoh": (PAPER + "variant: zoh\n", 120.0, 5.0),
     "rac_tanh": (
         PAPER + "controller: rac\nrac: {switching: tanh}\n", 120.0, 2.0
@@ -90,12 +95,19 @@ def _config(yaml, duration, extra=""):
     return load_config(data=f"duration: {duration}\n{yaml}{extra}")
 
 
-def run_once(config):
-    """One simulate() of ``config``: timings, stats, metrics and the log."""
+def run_once(config, kernel=None):
+    """One simulate() of ``config``: timings, stats, metrics and the log.
+
+    ``kernel``: the CHOC law's fast path ("numba" | "python"; None: the
+    ChocLaw default).
+    """
     from chop_drake.diagram import build_diagram
     from chop_drake.simulation import simulate
 
     handles = build_diagram(config)
+    law = handles.controller.systems.get("law")
+    if kernel is not None and law is not None:
+        law.kernel = kernel
     cpu0 = time.process_time()
     result = simulate(config, handles=handles)
     cpu = time.process_time() - cpu0
@@ -115,10 +127,10 @@ def _summary(values):
     }
 
 
-def bench_case(name, yaml, duration, repeat, extra=""):
+def bench_case(name, yaml, duration, repeat, extra="", kernel=None):
     runs = []
     for _ in range(repeat):
-        stats, result = run_once(_config(yaml, duration, extra))
+        stats, result = run_once(_config(yaml, duration, extra), kernel)
         runs.append(stats)
     wall = _summary([r["wall_s"] for r in runs])
     cpu = _summary([r["cpu_s"] for r in runs])
@@ -306,9 +318,25 @@ def accuracy(duration, windows="", yaml=PAPER):
     }
 
 
+def jit_info():
+    """The CHOC law's kernel and the time to construct a ChocLaw with it
+    (for numba: compiling, or loading the on-disk cache, at first use in
+    this process; this happens in build_diagram, outside the timed run)."""
+    from chop_drake.controllers import choc_law
+    from chop_drake.controllers.choc_config import ChocConfig
+
+    K = choc_law._kernels()
+    info = {"numba": None if K is None else K.numba.__version__}
+    t0 = time.perf_counter()
+    law = choc_law.ChocLaw(ChocConfig(), np.full(3, 0.01))
+    info["kernel"] = law.kernel
+    info["first_law_construction_s"] = time.perf_counter() - t0
+    return info
+
+
 def _print_table(cases):
     head = (
-        f"{'case':18s} {'sim s':>6s} {'wall med':>9s} {'min':>7s} "
+        f"{'case':26s} {'sim s':>6s} {'wall med':>9s} {'min':>7s} "
         f"{'max':>7s} {'cpu med':>8s} {'RTF':>6s} {'steps':>8s} "
         f"{'evals':>8s} {'us/eval':>8s}"
     )
@@ -316,7 +344,7 @@ def _print_table(cases):
     print("-" * len(head))
     for c in cases:
         print(
-            f"{c['case']:18s} {c['duration_s']:6g} "
+            f"{c['case']:26s} {c['duration_s']:6g} "
             f"{c['wall_s']['median']:9.3f} {c['wall_s']['min']:7.3f} "
             f"{c['wall_s']['max']:7.3f} {c['cpu_s']['median']:8.3f} "
             f"{c['real_time_factor']:6.1f} {c['integrator_steps']:8d} "
@@ -330,7 +358,13 @@ def main(args):
     repeat = max(int(getattr(args, "repeat", 3) or 1), 1)
     quick = bool(getattr(args, "quick", False))
     out_path = getattr(args, "out", None)
+    kernel = getattr(args, "kernel", None)
     report = {"machine": machine_info(), "quick": quick, "repeat": repeat}
+    report["law"] = jit_info()
+    if kernel is not None:
+        report["law"]["kernel"] = kernel
+    print(f"CHOC law kernel: {report['law']['kernel']} (first ChocLaw "
+          f"{report['law']['first_law_construction_s']:.2f} s)")
     print(
         f"machine: {report['machine']['cpu_model']}, "
         f"{report['machine']['cores']} cores, load "
@@ -341,7 +375,8 @@ def main(args):
         duration = short if quick else full
         if duration is None:
             continue
-        cases.append(bench_case(name, yaml, duration, repeat))
+        cases.append(bench_case(name, yaml, duration, repeat,
+                                kernel=kernel))
         print(f"  {name}: done", file=sys.stderr)
     report["cases"] = cases
     _print_table(cases)

@@ -195,7 +195,8 @@ def load_config(path=None, data=None, validate=True):
         )
     except OSError as e:
         raise ConfigError(f"{where}: cannot read: {e}") from None
-    except (RuntimeError, ValueError, TypeError, KeyError) as e:
+    except (RuntimeError, ValueError, TypeError, KeyError,
+            OverflowError) as e:
         raise ConfigError(f"{where}: {e}") from None
     if validate:
         from chop_drake.validation import validate_config
@@ -298,10 +299,13 @@ def _scalar_ok(value, schema):
         )
     if schema is str:
         return isinstance(value, str)
+    if isinstance(value, int) and not _fits_float(value):
+        # A 400-digit integer: no float (nor C++ int) holds it.
+        return False
     if schema is float and isinstance(value, (int, float)):
         return True
     if schema is int and isinstance(value, (int, float)):
-        return float(value).is_integer()
+        return math.isfinite(value) and float(value).is_integer()
     if schema in (float, int) and isinstance(value, str):
         try:
             schema(value)
@@ -309,6 +313,14 @@ def _scalar_ok(value, schema):
             return False
         return True
     return False
+
+
+def _fits_float(value):
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
 
 
 def _check_schema(value, schema, path):

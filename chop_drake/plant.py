@@ -92,6 +92,7 @@ def ScorbotPlant_(T):
             )
             self.DeclareStateOutputPort("state", state_index)
             self._has_scale = parameter_change_time is not None
+            self._params_cache = None
             if self._has_scale:
                 self._scale_index = self.DeclareDiscreteState(
                     BasicVector_[T]([1.0])
@@ -147,6 +148,22 @@ def ScorbotPlant_(T):
                 np.concatenate([v, vdot])
             )
 
+        def _effective_params_list(self, context):
+            # effective_params as a list of floats, without its numpy copy
+            # and slice product: the scaled list is kept for the last
+            # (parameters, scale) seen (a value cache: any context).
+            p = context.get_numeric_parameter(0).CopyToVector().tolist()
+            if not self._has_scale:
+                return p
+            scale = context.get_discrete_state(self._scale_index)\
+                .GetAtIndex(0)
+            cached = self._params_cache
+            if cached is not None and cached[1] == scale and cached[0] == p:
+                return cached[2]
+            scaled = [v * scale for v in p[:13]] + p[13:]
+            self._params_cache = (p, scale, scaled)
+            return scaled
+
         def _calc_derivatives_float(self, context, derivatives):
             # The same equations with Python floats (model.*_float): numpy
             # overhead on 3-vectors dominates the arithmetic here.
@@ -155,7 +172,7 @@ def ScorbotPlant_(T):
             if self._tau_d.HasValue(context):
                 td = self._tau_d.Eval(context)
                 tau = [tau[0] - td[0], tau[1] - td[1], tau[2] - td[2]]
-            p = self.effective_params(context).tolist()
+            p = self._effective_params_list(context)
             vdot = model.forward_dynamics_float(
                 x[:3], x[3:], tau, p, self._coulomb_epsilon
             )

@@ -69,6 +69,7 @@ class _Monitor:
         self.interrupted = False
         self._next_report = 0.0
         self._critic = handles.controller.systems.get("critic")
+        self._critic_context = None
         self._last_t = -np.inf
         self._stalled = 0
 
@@ -88,7 +89,11 @@ class _Monitor:
         if self._stalled >= STALL_STEPS:
             return self._stall(root_context, t)
         if self._critic is not None:
-            ctx = self._critic.GetMyContextFromRoot(root_context)
+            if self._critic_context is None:
+                self._critic_context = self._critic.GetMyContextFromRoot(
+                    root_context
+                )
+            ctx = self._critic_context
             w = self._critic.get_weights(ctx)
             norm = float(np.linalg.norm(w))
             if not np.isfinite(norm) or norm > self.config.max_weight_norm:

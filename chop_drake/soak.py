@@ -35,6 +35,11 @@ FAULTS = {
     "actuator_fault": (
         "actuator_fault: {{joint: 1, time: {tf}, capacity: 0.5}}\n"
     ),
+    # Joint 2 carries gravity (~0.05 N*m on the circle): 5 % of [chi1,
+    # chi2] cannot hold it, the error grows until the fault clears (never).
+    "actuator_fault_severe": (
+        "actuator_fault: {{joint: 2, time: {tf}, capacity: 0.05}}\n"
+    ),
     "encoder_dropout": (
         "variant: zoh\n"
         "hardware: {{encoder_dropout: {{time: {tf}, samples: 10}}}}\n"
@@ -261,7 +266,7 @@ def soak_summary(result, config, changes, change_period):
     tau = log["tau"]
     segments = []
     edges = [0.0] + [c[0] for c in changes] + [result.t_stop]
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
         mask = (t >= a) & (t <= b)
         if not mask.any():
             continue

@@ -45,10 +45,26 @@ CONFIGS = {
 }
 
 
-def _laws(choc):
+try:
+    import numba  # noqa: F401
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - numba is optional
+    HAVE_NUMBA = False
+
+# The fast path's two implementations: the compiled kernels
+# (chop_drake.controllers._kernels) and the Python/numpy one.
+KERNELS = [
+    pytest.param("numba", marks=pytest.mark.skipif(
+        not HAVE_NUMBA, reason="numba is not installed")),
+    "python",
+]
+
+
+def _laws(choc, kernel="python"):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return ChocLaw(choc, Q0, fast=True), ChocLaw(choc, Q0, fast=False)
+        return (ChocLaw(choc, Q0, fast=True, kernel=kernel),
+                ChocLaw(choc, Q0, fast=False))
 
 
 def _rel(a, b):
@@ -56,9 +72,11 @@ def _rel(a, b):
     return np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
 
 
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("name", list(CONFIGS))
-def test_law_fast_matches_reference(name):
-    fast, ref = _laws(CONFIGS[name])
+def test_law_fast_matches_reference(name, kernel):
+    fast, ref = _laws(CONFIGS[name], kernel)
+    assert fast.kernel == kernel
     try:
         w0 = ref.riccati_weights()
     except ValueError:  # rho below gamma* (paper preset)
@@ -181,7 +199,25 @@ def test_fast_circle_reference_matches_joint_reference():
     )
 
 
-def _closed_loop(variant, fast, duration=2.0):
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba is not installed")
+def test_kernel_selection():
+    law = ChocLaw(ChocConfig(), Q0)
+    assert law.fast and law.kernel == "numba"  # the default with numba
+    q, v = np.array([0.1, 0.3, -0.2]), np.array([0.01, -0.02, 0.03])
+    w = law.riccati_weights()
+    a = law.evaluate(q, v, q + 1e-3, v + 1e-2, w)
+    law.kernel = "python"
+    b = law.evaluate(q, v, q + 1e-3, v + 1e-2, w)
+    for f in FIELDS:
+        assert _rel(getattr(a, f), getattr(b, f)) < 1e-12, f
+    with pytest.raises(ValueError):
+        law.kernel = "fortran"
+    # float32 (the STM32 path) never takes a fast path.
+    law32 = ChocLaw(ChocConfig(), Q0, dtype=np.float32)
+    assert not law32.fast
+
+
+def _closed_loop(variant, fast, duration=2.0, kernel="python"):
     from chop_drake.diagram import build_diagram
     from chop_drake.simulation import simulate
 
@@ -191,16 +227,19 @@ def _closed_loop(variant, fast, duration=2.0):
         "windows: [[0.0, 1.0], [1.0, 2.0]]"
     ))
     handles = build_diagram(config)
-    if not fast:
+    if fast:
+        handles.controller.systems["law"].kernel = kernel
+    else:
         handles.controller.systems["law"].fast = False
         handles.plant._is_float = False
         handles.trajectory._fast = False
     return simulate(config, handles=handles)
 
 
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("variant", ["continuous", "zoh"])
-def test_closed_loop_fast_matches_reference(variant):
-    a = _closed_loop(variant, fast=True)
+def test_closed_loop_fast_matches_reference(variant, kernel):
+    a = _closed_loop(variant, fast=True, kernel=kernel)
     b = _closed_loop(variant, fast=False)
     assert a.status == b.status == "ok"
     assert a.stats == b.stats  # the same steps: error estimates agree

@@ -8,6 +8,7 @@ reading is a field of :class:`ChocConfig`; this module implements each.
 
 import dataclasses
 import math
+import os
 from operator import mul as _mul
 
 import numpy as np
@@ -61,10 +62,16 @@ class ChocLaw:
             reference implementation (``_reference_evaluate``,
             ``_reference_tau_a``), which the fast path matches to round-off
             (tests/test_fast_path.py).
+        kernel: which fast path ``fast=True`` runs: "numba" (the compiled
+            kernels of :mod:`chop_drake.controllers._kernels`), "python"
+            (``_fast_evaluate``, ``_fast_tau_a``) or None: numba when it is
+            importable, else python (the environment variable
+            CHOP_DRAKE_KERNEL=python|numba overrides None). Settable later
+            through the ``kernel`` attribute.
     """
 
     def __init__(self, choc, q_init, params=PAPER_PARAMS, fast=True,
-                 dtype=np.float64, q_critic=None):
+                 dtype=np.float64, q_critic=None, kernel=None):
         self.c = c = choc
         self.params = params
         self.p = params.to_vector()
@@ -122,8 +129,12 @@ class ChocLaw:
                     cbc[1] * Hc_inv[1, 2], cbc[2] * Hc_inv[2, 1],
                     cbc[2] * Hc_inv[2, 2])
         self.fast = bool(fast) and self.dtype == np.float64
+        self._nb = None
+        self.kernel = _resolve_kernel(kernel)
         if self.fast:
             self._init_fast()
+            if self.kernel == "numba":
+                self._init_numba()
         if self.dtype != np.float64:
             self._cast(self.dtype)
 
@@ -200,9 +211,11 @@ class ChocLaw:
         with T = tanh(a0) (|T| < 1, so the denominator stays positive)."""
         T = np.tanh(self.a0)
         t = np.tanh(delta)
-        return (self.vr - self.vs * T) - self.vs * (1.0 - T * T) * t / (
+        mu = (self.vr - self.vs * T) - self.vs * (1.0 - T * T) * t / (
             1.0 + T * t
         )
+        # 1 - T^2 rounds for large |a0|: keep mu inside [nu1, nu2] exactly.
+        return np.clip(mu, self.vr - self.vs, self.vr + self.vs)
 
     def _h_series(self, delta):
         """h(delta) = int_0^delta t sech^2(a0 + t) dt to O(delta^6)."""
@@ -292,6 +305,9 @@ class ChocLaw:
         learning points (paper learner).
         """
         if self.fast:
+            if self.kernel == "numba":
+                return self._numba_evaluate(q, v, qr, qdr, w, stack, ps,
+                                            learn)
             return self._fast_evaluate(q, v, qr, qdr, w, stack, ps, learn)
         return self._reference_evaluate(q, v, qr, qdr, w, stack, ps, learn)
 
@@ -386,6 +402,10 @@ class ChocLaw:
     def tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):
         """tau^a of eq 10 (before the Remark 3 band)."""
         if self.fast:
+            if self.kernel == "numba":
+                return self._numba_tau_a(
+                    q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot
+                )
             return self._fast_tau_a(
                 q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot
             )
@@ -591,7 +611,9 @@ class ChocLaw:
         T = self._tanh_a0
         base, gain = vr - vs * T, vs * (1.0 - T * T)
         td = [tanh(dl[k]) for k in range(3, 6)]
-        mu = psl + [base - gain * t / (1.0 + T * t) for t in td]
+        lo, hi = vr - vs, vr + vs
+        mu = psl + [min(max(base - gain * t / (1.0 + T * t), lo), hi)
+                    for t in td]
         dd = -1.0 / self._dden
         d = [u[3] * dd, u[4] * dd, u[5] * dd]
         if c.fpsi == "pd":
@@ -721,6 +743,149 @@ class ChocLaw:
         if mode == "exact":
             tau = tau + self.K1 * tau_star
         return tau
+
+    # -- the numba kernels (chop_drake.controllers._kernels) ---------------
+    @property
+    def kernel(self):
+        """The fast path's implementation: "numba" | "python"."""
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, value):
+        if value not in ("numba", "python"):
+            raise ValueError(f"kernel must be numba | python, got {value!r}")
+        if value == "numba":
+            if _kernels() is None:
+                raise ImportError("kernel='numba' needs numba installed")
+            if self.fast and self._nb is None and hasattr(self, "_gn_E0"):
+                self._init_numba()
+        self._kernel = value
+
+    def _init_numba(self):
+        """Packs the constants of the fast path for the numba kernels (see
+        the C_* and F_* layouts there) and compiles (or loads from the
+        on-disk cache) the kernels by one call."""
+        K = _kernels()
+        c = self.c
+        cst = np.zeros(K.C_SIZE)
+        cst[K.C_P:K.C_P + 18] = self.p
+        for off, arr in ((K.C_K1, self.K1), (K.C_K2, self.K2),
+                         (K.C_K3, self.K3), (K.C_K4, self.K4),
+                         (K.C_THETA, self.theta), (K.C_GI, self._gi),
+                         (K.C_K4B, self._k4b), (K.C_CB, self.cb),
+                         (K.C_A21, self._a21), (K.C_A22, self._a22),
+                         (K.C_MF, self._mfac.ravel()), (K.C_R, self.r),
+                         (K.C_GC, np.array(self._Gc))):
+            arr = np.asarray(arr, dtype=float).ravel()
+            cst[off:off + arr.size] = arr
+        T = math.tanh(self.a0)
+        S = 1.0 - T * T
+        cst[K.C_H:K.C_H + 4] = (
+            0.5 * S, -(2.0 / 3.0) * S * T, S * (6.0 * T * T - 2.0) / 8.0,
+            S * T * (16.0 - 24.0 * T * T) / 30.0,
+        )
+        cst[K.C_A0], cst[K.C_VS], cst[K.C_VR] = self.a0, self.vs, self.vr
+        cst[K.C_T], cst[K.C_RHO] = T, self.rho
+        cst[K.C_DD] = -1.0 / self._dden
+        cst[K.C_ALPHA], cst[K.C_REG] = c.alpha, c.gn_regularization
+        cst[K.C_CUT], cst[K.C_EPS] = 2e-3, MODEL_COULOMB_EPSILON
+        cst[K.C_LOGCOSH_A0] = float(_logcosh(self.a0))
+        flags = np.zeros(K.F_SIZE, dtype=np.int64)
+        flags[K.F_COUPLED] = self._coupled
+        flags[K.F_FPSI] = {"pd": 0, "no_gravity": 1, "literal": 2}[c.fpsi]
+        flags[K.F_PRINTED] = c.cost_form == "printed"
+        flags[K.F_PSD] = bool(c.psi_star_dot)
+        flags[K.F_LEARNING] = {
+            "off": 0, "gauss_newton": 1, "paper": 2
+        }[c.learning]
+        flags[K.F_CURRENT] = c.critic_pose == "current"
+        flags[K.F_MODE] = {
+            "nominal": 0, "exact": 1, "ddot_ref": 2
+        }[c.psi_ref_dot]
+        self._nb = (
+            K.evaluate, K.tau_a, cst, flags,
+            np.ascontiguousarray(self.Zx, dtype=float),
+            np.ascontiguousarray(self._ZxA, dtype=float),
+            np.ascontiguousarray(self._kx0, dtype=float),
+            np.ascontiguousarray(self.colscale, dtype=float),
+            np.zeros((0, basis.NUM_WEIGHTS)), np.zeros(0), np.zeros(3),
+        )
+        z3 = np.zeros(3)
+        self._numba_evaluate(self.q_init, z3, self.q_init, z3,
+                             np.zeros(basis.NUM_WEIGHTS))
+        self._numba_tau_a(self.q_init, z3, self.q_init, z3, z3,
+                          np.zeros(6), z3, z3)
+
+    def _numba_evaluate(self, q, v, qr, qdr, w, stack=(), ps=None,
+                        learn=True):
+        """:meth:`_fast_evaluate` by the numba kernel."""
+        ev, _, cst, flags, Zx, AZx, kx0, cs, sp, sk, z3 = self._nb
+        if stack and learn and self.c.learning == "paper":
+            sp = np.array([p for p, _ in stack], dtype=float)
+            sk = np.array([k for _, k in stack], dtype=float)
+        if ps is None:
+            ps, has_ps = z3, False
+        else:
+            has_ps = True
+        args = (q, v, qr, qdr, w, ps)
+        if not all(map(_is_f64, args)):
+            args = tuple(map(_f64, args))
+        o = ev(*args, has_ps, learn is True or bool(learn), cst, flags, Zx,
+               AZx, kx0, cs, sp, sk)
+        return ChocStep(
+            Z=o[0:6], mu=o[6:12], d_hat=o[12:15], wdot=o[15:36],
+            psi_star_dot=o[36:39], bellman=o[39:41],
+            H=o[41:50].reshape(3, 3), Psi=o[50:71], kappa=float(o[71]),
+            fex=o[72:75],
+        )
+
+    def _numba_tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):
+        """:meth:`_fast_tau_a` by the numba kernel."""
+        nb = self._nb
+        args = (q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot)
+        if not all(map(_is_f64, args)):
+            args = tuple(map(_f64, args))
+        return nb[1](*args, nb[2], nb[3])
+
+
+_KERNELS = []
+
+
+def _kernels():
+    """The numba kernel module, or None when numba is not importable."""
+    if not _KERNELS:
+        try:
+            from chop_drake.controllers import _kernels as kernels
+        except ImportError:
+            kernels = None
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
+
+
+def _resolve_kernel(kernel):
+    if kernel is None:
+        kernel = os.environ.get("CHOP_DRAKE_KERNEL") or (
+            "numba" if _kernels() is not None else "python"
+        )
+    return kernel
+
+
+def _is_f64(x):
+    """True for a C-contiguous float64 numpy array (what the kernels take
+    without a copy or a new compiled specialization)."""
+    return (type(x) is np.ndarray and x.dtype == _F64
+            and x.flags.c_contiguous)
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _f64(x):
+    """x as a contiguous float64 array (no copy when it already is one)."""
+    if (type(x) is np.ndarray and x.dtype == np.float64
+            and x.flags.c_contiguous):
+        return x
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def _floats(x):

@@ -104,18 +104,32 @@ class RacController(LeafSystem):
 
     def features(self, context):
         """(phi (n_c), s (3), W (n_c x 3)) at ``context``."""
-        x = self._state.Eval(context)
-        r = self._ref.Eval(context)
-        rd = self._ref_dot.Eval(context)
-        rdd = self._ref_ddot.Eval(context)
+        w = context.get_continuous_state_vector().CopyToVector()
+        return self.features_at(
+            self._state.Eval(context), self._ref.Eval(context),
+            self._ref_dot.Eval(context), self._ref_ddot.Eval(context), w,
+        )
+
+    def features_at(self, x, r, rd, rdd, w):
+        """(phi, s, W) from the state, the reference and the weights."""
         e = r - x[:3]
         ed = rd - x[3:]
         s = ed + self._K5 * e
         z = np.concatenate([e, ed, r, rd, rdd]) * self._inv_scale
         d2 = ((z[None, :] - self._centers) ** 2).sum(axis=1)
         phi = np.exp(-d2 / (2.0 * self._config.width**2))
-        w = context.get_continuous_state_vector().CopyToVector()
-        return phi, s, w.reshape(-1, 3)
+        return phi, s, np.asarray(w).reshape(-1, 3)
+
+    def torque(self, phi, s, W):
+        """tau = f_hat + K6 s - v, v = -K7 sgn(s)."""
+        return W.T @ phi + self._K6 * s + self._config.K7 * self._switch(s)
+
+    def weight_rate(self, phi, s, W):
+        """W_dot = Gamma phi s^T - k_e Gamma ||s|| W (e-modification)."""
+        c = self._config
+        return c.gamma * np.outer(phi, s) - (
+            c.e_modification * c.gamma * np.linalg.norm(s) * W
+        )
 
     def _switch(self, s):
         if self._config.switching == "tanh":
@@ -123,9 +137,7 @@ class RacController(LeafSystem):
         return np.sign(s)
 
     def CalcTorque(self, context, output):
-        phi, s, W = self.features(context)
-        tau = W.T @ phi + self._K6 * s + self._config.K7 * self._switch(s)
-        output.SetFromVector(tau)
+        output.SetFromVector(self.torque(*self.features(context)))
 
     def CalcWeights(self, context, output):
         output.SetFromVector(
@@ -133,21 +145,86 @@ class RacController(LeafSystem):
         )
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        phi, s, W = self.features(context)
-        c = self._config
-        wdot = c.gamma * np.outer(phi, s) - (
-            c.e_modification * c.gamma * np.linalg.norm(s) * W
+        derivatives.get_mutable_vector().SetFromVector(
+            self.weight_rate(*self.features(context)).ravel()
         )
-        derivatives.get_mutable_vector().SetFromVector(wdot.ravel())
+
+
+class DiscreteRac(LeafSystem):
+    """RAC sampled with period T: the weights are discrete state, updated
+    by forward Euler, and the torque is held between samples.
+
+    .. pydrake_system::
+
+        name: DiscreteRac
+        input_ports:
+        - state
+        - delta_ref
+        - delta_ref_dot
+        - delta_ref_ddot
+        output_ports:
+        - tau
+        - weights
+    """
+
+    def __init__(self, config, sample_period):
+        """
+        Args:
+            config: a :class:`RacConfig`.
+            sample_period: T (s), > 0.
+        """
+        super().__init__()
+        self._rac = RacController(config)  # The law, not a diagram block.
+        self._T = float(sample_period)
+        n = self._rac._num_weights
+        self._ports = [
+            self.DeclareVectorInputPort(name=name, size=size)
+            for name, size in (("state", 6), ("delta_ref", 3),
+                               ("delta_ref_dot", 3), ("delta_ref_ddot", 3))
+        ]
+        self._xd = self.DeclareDiscreteState(n + 3)
+        self.DeclareInitializationDiscreteUpdateEvent(self.Sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._T, offset_sec=self._T, update=self.Sample,
+        )
+        self.DeclareVectorOutputPort(
+            name="tau", size=3, calc=self.CalcTorque,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            name="weights", size=n, calc=self.CalcWeights,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def get_weights(self, context):
+        return context.get_discrete_state(self._xd).value()[:-3].copy()
+
+    def Sample(self, context, discrete_state):
+        xd = context.get_discrete_state(self._xd).value()
+        phi, s, W = self._rac.features_at(
+            *(p.Eval(context) for p in self._ports), xd[:-3]
+        )
+        tau = self._rac.torque(phi, s, W)
+        w_next = W + self._T * self._rac.weight_rate(phi, s, W)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(
+            np.concatenate([w_next.ravel(), tau])
+        )
+
+    def CalcTorque(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._xd).value()[-3:])
+
+    def CalcWeights(self, context, output):
+        output.SetFromVector(self.get_weights(context))
 
 
 def add_rac(builder, config, state_port, traj_source):
     """Adds RAC to the controller slot; see diagram.build_diagram."""
     from chop_drake.diagram import ControllerPorts
 
-    if config.variant != "continuous":
-        raise ValueError("RAC supports variant 'continuous' only (for now)")
-    rac = builder.AddSystem(RacController(config.rac))
+    if config.variant == "zoh":
+        rac = builder.AddSystem(DiscreteRac(config.rac, config.sample_period))
+    else:
+        rac = builder.AddSystem(RacController(config.rac))
     rac.set_name("rac")
     builder.Connect(state_port, rac.GetInputPort("state"))
     for name in ("delta_ref", "delta_ref_dot", "delta_ref_ddot"):
@@ -161,4 +238,4 @@ def add_rac(builder, config, state_port, traj_source):
     )
 
 
-__all__ = ["RacConfig", "RacController", "add_rac"]
+__all__ = ["DiscreteRac", "RacConfig", "RacController", "add_rac"]
