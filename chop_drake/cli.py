@@ -153,50 +153,40 @@ def make_parser():
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sim = sub.add_parser("simulate", help="run one config")
-    sim.add_argument("config", help="YAML config file (see config.py)")
-    sim.add_argument("--out", required=True, help="output folder")
-    sim.add_argument("--force", action="store_true",
-                     help="replace a non-empty output folder")
-    sim.add_argument("--duration", type=float, default=None,
-                     help="override the config's duration (s)")
-    sim.add_argument("--quiet", action="store_true", help="no progress")
-    sim.set_defaults(func=cmd_simulate)
-
-    rep = sub.add_parser("reproduce", help="the paper's figures and claims")
-    rep.add_argument("--out", required=True, help="output folder")
-    rep.add_argument("--force", action="store_true",
-                     help="replace a non-empty output folder")
-    rep.add_argument("--duration", type=float, default=None,
-                     help="shorter horizon for a quick look (s)")
-    rep.add_argument("--quiet", action="store_true", help="no progress")
-    rep.set_defaults(func=cmd_reproduce)
-
-    sweep = sub.add_parser("sweep", help="zoh CHOC over sample periods")
-    sweep.add_argument("--out", required=True, help="output folder")
-    sweep.add_argument("--force", action="store_true",
+    def command(name, help, func, duration_help, duration=None,
+                config=False):
+        """A subcommand with the shared --out/--force/--duration/--quiet."""
+        p = sub.add_parser(name, help=help)
+        if config:
+            p.add_argument("--config", default=None,
+                           help="base YAML config (default: the paper "
+                           "scenario)")
+        p.add_argument("--out", required=True, help="output folder")
+        p.add_argument("--force", action="store_true",
                        help="replace a non-empty output folder")
-    sweep.add_argument("--config", default=None,
-                       help="base YAML config (default: the paper scenario)")
+        p.add_argument("--duration", type=float, default=duration,
+                       help=duration_help)
+        p.add_argument("--quiet", action="store_true", help="no progress")
+        p.set_defaults(func=func)
+        return p
+
+    sim = command("simulate", "run one config", cmd_simulate,
+                  "override the config's duration (s)")
+    sim.add_argument("config", help="YAML config file (see config.py)")
+    command("reproduce", "the paper's figures and claims", cmd_reproduce,
+            "shorter horizon for a quick look (s)")
+    sweep = command("sweep", "zoh CHOC over sample periods", cmd_sweep,
+                    "override the duration (s)", config=True)
     sweep.add_argument("--periods", type=float, nargs="*", default=None,
                        help="sample periods in ms (default 1 2 5 10 20 50)")
-    sweep.add_argument("--duration", type=float, default=None,
-                       help="override the duration (s)")
-    sweep.add_argument("--quiet", action="store_true", help="no progress")
-    sweep.set_defaults(func=cmd_sweep)
-
-    abl = sub.add_parser("ablate", help="each repair turned off, one by one")
-    abl.add_argument("--out", required=True, help="output folder")
-    abl.add_argument("--force", action="store_true",
-                     help="replace a non-empty output folder")
-    abl.add_argument("--config", default=None,
-                     help="base YAML config (default: the paper scenario)")
+    abl = command("ablate", "each repair turned off, one by one",
+                  cmd_ablate, "override the duration (s)", config=True)
     abl.add_argument("--names", nargs="*", default=None,
                      help="ablations to run (default: all)")
-    abl.add_argument("--duration", type=float, default=None,
-                     help="override the duration (s)")
-    abl.add_argument("--quiet", action="store_true", help="no progress")
-    abl.set_defaults(func=cmd_ablate)
+    command("faults", "CHOC under each fault scenario", cmd_faults,
+            "horizon of each run (s; default 120)")
+    command("soak", "long zoh run, load change every 100 s", cmd_soak,
+            "simulated time (s; default 1000)", duration=1000.0)
 
     bench = sub.add_parser("bench", help="speed benchmark")
     bench.add_argument("--repeat", type=int, default=3)
@@ -207,24 +197,6 @@ def make_parser():
                        help="the CHOC law's fast path (default: numba if "
                        "installed)")
     bench.set_defaults(func=cmd_bench)
-
-    faults = sub.add_parser("faults", help="CHOC under each fault scenario")
-    faults.add_argument("--out", required=True, help="output folder")
-    faults.add_argument("--force", action="store_true",
-                        help="replace a non-empty output folder")
-    faults.add_argument("--duration", type=float, default=None,
-                        help="horizon of each run (s; default 120)")
-    faults.add_argument("--quiet", action="store_true", help="no progress")
-    faults.set_defaults(func=cmd_faults)
-
-    soak = sub.add_parser("soak", help="long zoh run, load change every 100 s")
-    soak.add_argument("--out", required=True, help="output folder")
-    soak.add_argument("--force", action="store_true",
-                      help="replace a non-empty output folder")
-    soak.add_argument("--duration", type=float, default=1000.0,
-                      help="simulated time (s; default 1000)")
-    soak.add_argument("--quiet", action="store_true", help="no progress")
-    soak.set_defaults(func=cmd_soak)
     return parser
 
 
