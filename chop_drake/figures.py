@@ -69,9 +69,11 @@ def write_figures(runs, out, change_time=None, choc_name=None):
         choc_name: the label of the CHOC run used for Figs. 4 and 12.
     """
     names = []
+    out.mkdir(parents=True, exist_ok=True)
+    prefix = "" if out.name != "variants" else "variants/"
 
     def save(name):
-        names.append(name)
+        names.append(prefix + name)
         return out / name
 
     choc = runs[choc_name] if choc_name else None

@@ -82,6 +82,12 @@ class CountingArray(np.ndarray):
                 rhs = np.asarray(plain[1])
                 k = 1 if rhs.ndim == 1 else rhs.shape[1]
                 _counter.add(2 * n**3 // 3 + 2 * n * n * k)
+            elif name == "lstsq":
+                m, n = np.asarray(plain[0]).shape
+                _counter.add(2 * m * n * n - 2 * n**3 // 3 + 4 * m * n)
+            elif name == "cholesky":
+                n = np.asarray(plain[0]).shape[0]
+                _counter.add(n**3 // 3)
             elif name == "inv":
                 n = np.asarray(plain[0]).shape[0]
                 _counter.add(2 * n**3)
@@ -128,12 +134,22 @@ def step_cost(controller, samples=200):
         controller: a :class:`chop_drake.controllers.discrete.DiscreteChoc`.
         samples: number of timed steps.
     """
+    from chop_drake.controllers.choc_law import ChocLaw
+    from chop_drake.controllers.discrete import DiscreteChoc
+
     ctx = controller.CreateDefaultContext()
     xd = ctx.get_discrete_state_vector().CopyToVector()
     law = controller.law
     x = np.concatenate([law.q_init + 1e-3, [0.01, -0.02, 0.01]])
     ref = (law.q_init, np.zeros(3), np.zeros(3))
-    flops = count_flops(controller.step, xd, x, *ref)
+    # Count on the numpy reference path: the fast paths (Python floats,
+    # the numba kernel) compute the same operations out of numpy's sight.
+    reference = DiscreteChoc(
+        ChocLaw(law.c, law.q_init, law.params, fast=False, dtype=law.dtype,
+                q_critic=law.q_critic),
+        xd[:21], controller.sample_period,
+    )
+    flops = count_flops(reference.step, xd, x, *ref)
     times = []
     for _ in range(samples):
         start = time.perf_counter()

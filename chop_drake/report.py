@@ -31,6 +31,10 @@ def _claims_table(metrics, labels, names):
     return "\n".join(lines)
 
 
+def _cost(m, key):
+    return m.get("control_step_cost", {}).get(key)
+
+
 def _window_errors(m):
     return [max(w["max_abs_joint_error_rad"]) if w["max_abs_joint_error_rad"]
             else None for w in m["windows"]]
@@ -105,6 +109,25 @@ know the bounds and is clipped. The default CHOC's commanded torque ranged
 over [{_fmt(metrics['choc']['tau_cmd_min'])},
 {_fmt(metrics['choc']['tau_cmd_max'])}] N*m: inside [chi1, chi2] by
 construction (tau_a band [chi1 - nu1, chi2 - nu2] plus tau* in [nu1, nu2]).
+
+## Continuous, sampled (zoh, 10 ms) and the STM32 set-up
+
+Max joint error per window (rad), the torque range, and the cost of one
+controller step (flops by instrumentation, see chop_drake/flops.py).
+Figures of this comparison are in `variants/`.
+
+| run | """ + " | ".join(
+        f"{w['t0']:g}-{w['t1']:g} s" for w in metrics["choc"]["windows"]
+    ) + """ | tau range (N*m) | flops per step | Cortex-M4F estimate (us) |
+|---|---|---|---|---|---|---|
+""" + "\n".join(
+        f"| {labels[n]} | "
+        + " | ".join(_fmt(e) for e in _window_errors(metrics[n]))
+        + f" | [{_fmt(metrics[n]['tau_min'])}, {_fmt(metrics[n]['tau_max'])}]"
+        + f" | {_fmt(_cost(metrics[n], 'flops_per_step'))}"
+        + f" | {_fmt(_cost(metrics[n], 'cortex_m4f_estimate_us'))} |"
+        for n in ("choc", "choc_zoh", "choc_stm32") if n in metrics
+    ) + """
 
 ## The critic's learning
 

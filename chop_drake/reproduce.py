@@ -23,16 +23,20 @@ import numpy as np
 from chop_drake.config import load_config
 from chop_drake.controllers import basis
 from chop_drake.controllers.choc_config import preset
+from chop_drake.hardware import hardware_preset
 from chop_drake.metrics import claims_check
 from chop_drake.results import AtomicDir, write_run
 
-RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_l2")
+RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_l2", "choc_zoh",
+        "choc_stm32")
 LABELS = {
     "choc": "CHOC (default, zero start)",
     "choc_paper": "CHOC (paper preset, as printed)",
     "rac": "RAC (baseline)",
     "choc_riccati": "CHOC (default, Riccati start)",
     "choc_l2": "CHOC (default, sine disturbance, start on reference)",
+    "choc_zoh": "CHOC (default, zoh 10 ms)",
+    "choc_stm32": "CHOC (default, zoh 10 ms + stm32 hardware preset)",
 }
 
 
@@ -65,6 +69,10 @@ def scenario_configs(duration=None):
         base.plant, initial_state=list(q) + list(qd)
     )
     disturbance = dataclasses.replace(base.disturbance, kind="sine")
+    configs["choc_zoh"] = dataclasses.replace(base, variant="zoh")
+    configs["choc_stm32"] = dataclasses.replace(
+        base, variant="zoh", hardware=hardware_preset("stm32")
+    )
     configs["choc_l2"] = dataclasses.replace(
         base, plant=plant, disturbance=disturbance,
         initial_weights="riccati",
@@ -179,6 +187,13 @@ def reproduce(out, force=False, duration=None, quiet=False):
             "rho": l2_law.rho,
             "gamma_star": l2_law.gamma_star,
         }
+        variants = {LABELS[n]: results[n].log
+                    for n in ("choc", "choc_zoh", "choc_stm32")}
+        figures += write_figures(
+            variants, Path(tmp) / "variants", change_time,
+            choc_name=LABELS["choc"],
+        )
+        figures = [f for f in figures]
         picture = write_diagram_picture(configs["choc"], Path(tmp))
         write_report(Path(tmp) / "report.md", metrics, LABELS, gains,
                      figures, picture, configs)

@@ -195,6 +195,11 @@ def simulate(config, progress=False, handles=None):
             integrator.get_num_derivative_evaluations()
         ),
     }
+    critic = handles.controller.systems.get("critic")
+    if config.variant == "zoh" and critic is not None:
+        from chop_drake.flops import step_cost
+
+        metrics["control_step_cost"] = step_cost(critic)
     return SimulationResult(
         status=monitor.status, t_stop=float(t_stop), reason=monitor.reason,
         log=log, metrics=metrics, wall_time_s=wall, stats=stats,

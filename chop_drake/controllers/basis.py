@@ -22,13 +22,13 @@ _OFFDIAG = np.where(PI == PJ, 1.0, 2.0)
 
 def zeta(Z):
     """The 21 basis functions at Z (6,) or at each row of Z (N, 6)."""
-    Z = np.asarray(Z)
+    Z = np.asanyarray(Z)
     return Z[..., PI] * Z[..., PJ]
 
 
 def zeta_jacobian(Z):
     """d zeta / d Z (21 x 6) at one Z (6,)."""
-    Z = np.asarray(Z)
+    Z = np.asanyarray(Z)
     J = np.zeros((NUM_WEIGHTS, NUM_STATES), dtype=Z.dtype)
     k = np.arange(NUM_WEIGHTS)
     J[k, PI] += Z[PJ]
@@ -38,17 +38,17 @@ def zeta_jacobian(Z):
 
 def psi_vector(Z, Zdot):
     """Psi = zeta_Z Zdot (eq 39), for one Z or rows of Z (N, 6)."""
-    Z, Zdot = np.asarray(Z), np.asarray(Zdot)
+    Z, Zdot = np.asanyarray(Z), np.asanyarray(Zdot)
     return Zdot[..., PI] * Z[..., PJ] + Z[..., PI] * Zdot[..., PJ]
 
 
 def weights_to_matrix(w):
     """Symmetric P with w^T zeta(Z) = Z^T P Z."""
-    w = np.asarray(w)
+    w = np.asanyarray(w)
     return w[_INDEX] * _COEF.astype(w.dtype, copy=False)
 
 
 def matrix_to_weights(P):
     """Inverse of :func:`weights_to_matrix` (P symmetric)."""
-    P = np.asarray(P)
+    P = np.asanyarray(P)
     return _OFFDIAG * P[PI, PJ]

@@ -244,7 +244,8 @@ class ChocLaw:
             )
             return F.sum(axis=-1)
         delta = arg - a0
-        series = self._h_series(delta)
+        with np.errstate(over="ignore", invalid="ignore"):
+            series = self._h_series(delta)
         cut = 1e-2 if self.dtype == np.float32 else 2e-3
         if np.abs(delta).max() < cut:
             h = series

@@ -130,15 +130,16 @@ class DiscreteChoc(LeafSystem):
         """One sample: the next discrete state from the current one."""
         law = self._law
         dt = law.dtype
-        xd = np.asarray(xd)
-        x, qr, qdr, qddr = (np.asarray(a, dtype=dt) for a in (x, qr, qdr,
-                                                               qddr))
+        # asanyarray: keeps ndarray subclasses (the flop counter's).
+        xd = np.asanyarray(xd)
+        x, qr, qdr, qddr = (np.asanyarray(a).astype(dt, copy=False)
+                            for a in (x, qr, qdr, qddr))
         q, v = x[:3], x[3:]
         w = xd[_W].astype(dt)
         s = law.evaluate(q, v, qr, qdr, w, ps=xd[_PSI].astype(dt))
         tau_a = law.tau_a(q, v, qr, qdr, qddr, s.Z, s.mu[3:],
                           s.psi_star_dot)
-        out = np.array(xd, dtype=float)
+        out = np.array(xd, dtype=float).view(np.ndarray)
         out[_W] = w + dt.type(self._period) * s.wdot
         out[_PSI] = s.mu[:3]
         out[_BELLMAN] = s.bellman
