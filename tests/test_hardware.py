@@ -11,8 +11,8 @@ from chop_drake.controllers.choc import make_law
 from chop_drake.controllers.discrete import DiscreteChoc
 from chop_drake.flops import count_flops, step_cost
 from chop_drake.hardware import (
-    EncoderDropoutConfig,
     Encoder,
+    EncoderDropoutConfig,
     HardwareConfig,
     PwmQuantizer,
 )
