@@ -134,12 +134,6 @@ def _cli(args, **kw):
     )
 
 
-def _wait_for_progress(proc, seconds):
-    """Sleeps ``seconds`` (the run is under way by then)."""
-    time.sleep(seconds)
-    assert proc.poll() is None, proc.communicate()
-
-
 def _load_run(folder):
     metrics = json.loads((folder / "metrics.json").read_text())
     with np.load(folder / "log.npz") as log:
@@ -153,13 +147,32 @@ LONG = (
 )
 
 
+def _wait_for_simulation(proc, timeout=120.0):
+    """Reads stderr until the first progress line: the simulation runs.
+
+    (Building the diagram can take seconds: a cold numba cache compiles the
+    CHOC kernel first. A SIGINT before the run starts writes nothing.)
+    """
+    start = time.time()
+    seen = []
+    while time.time() - start < timeout:
+        line = proc.stderr.readline()
+        seen.append(line)
+        if "t =" in line:
+            return "".join(seen)
+        assert line or proc.poll() is None, "".join(seen)
+    raise AssertionError("no progress within the timeout: " + "".join(seen))
+
+
 def test_sigint_writes_the_interrupted_run(tmp_path):
     cfg = _write_yaml(tmp_path, LONG)
     out = tmp_path / "run"
-    proc = _cli(["simulate", str(cfg), "--out", str(out), "--quiet"])
-    _wait_for_progress(proc, 4.0)
+    proc = _cli(["simulate", str(cfg), "--out", str(out)])
+    early = _wait_for_simulation(proc)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
+    stderr = early + stderr
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     assert "interrupted" in stderr
@@ -206,9 +219,8 @@ def test_sigkill_leaves_the_previous_complete_run(tmp_path):
     assert _quick_run(tmp_path, out) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     cfg = _write_yaml(tmp_path, LONG)
-    proc = _cli(["simulate", str(cfg), "--out", str(out), "--quiet",
-                 "--force"])
-    _wait_for_progress(proc, 3.0)
+    proc = _cli(["simulate", str(cfg), "--out", str(out), "--force"])
+    _wait_for_simulation(proc)
     proc.kill()
     proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
@@ -227,8 +239,8 @@ def test_sigkill_leaves_the_previous_complete_run(tmp_path):
 def test_sigkill_without_a_previous_run_leaves_no_destination(tmp_path):
     out = tmp_path / "run"
     cfg = _write_yaml(tmp_path, LONG)
-    proc = _cli(["simulate", str(cfg), "--out", str(out), "--quiet"])
-    _wait_for_progress(proc, 3.0)
+    proc = _cli(["simulate", str(cfg), "--out", str(out)])
+    _wait_for_simulation(proc)
     proc.kill()
     proc.communicate(timeout=30)
     assert not out.exists()
