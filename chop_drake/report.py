@@ -137,6 +137,11 @@ it), in the Theta-balanced coordinates where the 21 weights are
 commensurate; see learning_curves.png for the Bellman error, the weight
 norm and the distance to the Riccati weights.
 
+The default learner extrapolates the Bellman error with the nominal model
+at a fixed pose, so the weights do not react to the load change at all
+(re-settling time 0): the accuracy after the change comes from the loop's
+stiffness, not from re-learning.
+
 | run | settled by (s) | re-settled after the change by (s) |
 |---|---|---|
 """ + "\n".join(
@@ -147,12 +152,16 @@ norm and the distance to the Riccati weights.
 
 ## The H-infinity claim (Definition 2)
 
-A run started on the reference (Z(0) = 0, as Definition 2 assumes) with the
-sine disturbance of the config: the measured ratio
+A run started on the reference (Z(0) = 0, as Definition 2 assumes), with
+the sine disturbance of the config and no load change: the measured ratio
 int (Z^T Theta Z + F(mu)) dt / int d^T d dt = **{_fmt(l2)}** against
-rho^2 = {_fmt(gains['rho_squared'])} (rho = {_fmt(gains['rho'])}, gamma* =
-{_fmt(gains['gamma_star'])}). The claim (19) **{holds}**
-for this disturbance.
+rho^2 = {_fmt(gains['rho_squared'])} (rho = {_fmt(gains['rho'])},
+gamma* = {_fmt(gains['gamma_star'])}). The claim (19) **{holds}** for this
+disturbance. The game behind rho is the linearized error system (12) at
+delta_ref(0); the implemented loop differs from it in at least one way that
+lets tau_d through: psi_star_dot, inside psi_ref_dot, is computed from the
+disturbance-free Z_dot, so tau_d also enters through psi_ref_dot, a path the
+game's D matrix does not contain.
 
 ## Why the printed algorithm behaves as it does
 

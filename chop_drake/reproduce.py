@@ -73,9 +73,11 @@ def scenario_configs(duration=None):
     configs["choc_stm32"] = dataclasses.replace(
         base, variant="zoh", hardware=hardware_preset("stm32")
     )
+    # Definition 2 is about the disturbance alone: no load change (a model
+    # error would count as "disturbance" the inequality does not see).
     configs["choc_l2"] = dataclasses.replace(
         base, plant=plant, disturbance=disturbance,
-        initial_weights="riccati",
+        initial_weights="riccati", parameter_change=None,
     )
     return configs
 
@@ -156,10 +158,13 @@ def reproduce(out, force=False, duration=None, quiet=False):
                 result = simulate(config, progress=not quiet)
             results[name] = result
             metrics[name] = write_run(tmp / name, result, config)
-            metrics[name]["claims"] = claims_check(
+            claims = claims_check(
                 metrics[name], config.choc.nu1, config.choc.nu2,
                 config.chi1, config.chi2,
             )
+            if config.controller != "choc":  # No critic: no weight claim.
+                claims = [c for c in claims if "critic" not in c["claim"]]
+            metrics[name]["claims"] = claims
             with open(tmp / name / "metrics.json", "w") as f:
                 json.dump(metrics[name], f, indent=2, sort_keys=True)
             if result.status != "ok":
