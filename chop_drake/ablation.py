@@ -2,7 +2,10 @@
 paper's reading, one at a time, on the paper scenario.
 
 Every row is one run of the diagram; the README's "Where we depart from the
-paper" table quotes these numbers.
+paper" table quotes these numbers. All rows use a fixed-step RK3 at 1 ms:
+several ablations make the loop stiff, and an error-controlled integrator
+then crawls, so a fixed step bounds every row's cost (120,000 steps) and a
+row that blows up shows as "diverged".
 """
 
 import copy
@@ -26,11 +29,8 @@ ABLATIONS = {
                      {"input_matrix": "paper"}, {}),
     "K1": ("K1 = 10 (the paper)", {"K1": [10.0] * 3}, {}),
     "tau_a_band": ("Remark 3 band with tanh(1)", {"tau_a_band": "paper"}, {}),
-    # Eq 39 with the Bryson weights is stiff (kappa ~ 1e6 |Z|^2): an
-    # error-controlled integrator crawls, so this row uses fixed 1 ms RK3.
     "learning": ("eq 39 normalized gradient with a recorded stack",
-                 {"learning": "paper", "alpha": 100.0},
-                 {"simulator": "fixed_1ms"}),
+                 {"learning": "paper", "alpha": 100.0}, {}),
     "learning_off": ("no learning (weights stay at their start)",
                      {"learning": "off"}, {}),
     "fpsi_literal": ("F_psi(e_delta, e_psi) literal (gravity included)",
@@ -55,12 +55,11 @@ def ablation_config(base, name):
     """``base`` with ablation ``name`` applied."""
     _, choc_changes, top = ABLATIONS[name]
     top = dict(top)
-    if top.get("simulator") == "fixed_1ms":
-        sim = copy.copy(base.simulator)
-        sim.integration_scheme = "runge_kutta3"
-        sim.use_error_control = False
-        sim.max_step_size = 1e-3
-        top["simulator"] = sim
+    sim = copy.copy(base.simulator)
+    sim.integration_scheme = "runge_kutta3"
+    sim.use_error_control = False
+    sim.max_step_size = 1e-3
+    top["simulator"] = sim
     choc = dataclasses.replace(copy.deepcopy(base.choc), **choc_changes)
     return dataclasses.replace(base, choc=choc, **top)
 
@@ -75,7 +74,8 @@ def run_ablations(names=None, base=None, duration=None, quiet=False):
     for name in names or ABLATIONS:
         config = ablation_config(base, name)
         if not quiet:
-            print(f"[ablate] {name}", file=sys.stderr)
+            print(f"[ablate] {name}: {ABLATIONS[name][0]}", file=sys.stderr,
+                  flush=True)
         try:
             r = simulate(config)
         except ValueError as e:  # e.g. no Riccati solution at rho = 0.5.
