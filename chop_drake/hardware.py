@@ -108,11 +108,12 @@ class Encoder(LeafSystem):
         output_ports:
         - measured_state
 
-    At each sample t_k the position is rounded to the encoder grid
+    The reading is the position rounded to the encoder grid
     2 pi / (counts * gear_ratio) rad (if counts > 0); during a dropout the
-    previous measured position is held; the velocity is the true one, or
-    (finite_difference_velocity) (q_k - q_{k-1}) / T. The output is held
-    between samples.
+    previous sample's position is held; the velocity is the true one, or
+    (finite_difference_velocity) (q_k - q_{k-1}) / T with q_{k-1} the
+    reading stored at the previous sample (period T). The sampled
+    controller reads it at t_k, so the encoder adds no delay of its own.
     """
 
     def __init__(self, config, sample_period, initial_state):
@@ -139,9 +140,14 @@ class Encoder(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._T, offset_sec=0.0, update=self.Sample,
         )
+        # The reading at t_k uses the plant state at t_k (the controller
+        # samples it at the same instant: no hidden extra delay), and the
+        # stored reading of t_{k-1} for finite differences and dropouts.
         self.DeclareVectorOutputPort(
             name="measured_state", size=6, calc=self.CalcMeasured,
-            prerequisites_of_calc={self.xd_ticket()},
+            prerequisites_of_calc={
+                self.xd_ticket(), self._state.ticket(), self.time_ticket(),
+            },
         )
 
     def quantize(self, q):
@@ -155,21 +161,27 @@ class Encoder(LeafSystem):
             return False
         return d.time <= t + 1e-12 < d.time + d.samples * self._T
 
-    def Sample(self, context, discrete_state):
+    def measure(self, context):
+        """[q; v] read at the current time from the plant state and the
+        previous sample (held during a dropout)."""
         x = self._state.Eval(context)
         old = context.get_discrete_state(self._xd).value()
-        t = context.get_time()
-        q = old[:3] if self.in_dropout(t) else self.quantize(x[:3])
+        held = self.in_dropout(context.get_time()) and old[6] > 0
+        q = old[:3] if held else self.quantize(x[:3])
         if self._c.finite_difference_velocity:
             v = (q - old[:3]) / self._T if old[6] > 0 else np.zeros(3)
         else:
             v = x[3:]
+        return np.concatenate([q, v])
+
+    def Sample(self, context, discrete_state):
+        # Remember this sample's reading for the next finite difference.
         discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            np.concatenate([q, v, [1.0]])
+            np.concatenate([self.measure(context), [1.0]])
         )
 
     def CalcMeasured(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._xd).value()[:6])
+        output.SetFromVector(self.measure(context))
 
 
 class PwmQuantizer(LeafSystem):

@@ -102,10 +102,11 @@ def _encoder_output(hw, states, x0):
     for k, x in enumerate(states):
         ctx.SetTime(k * T)
         enc.get_input_port(0).FixValue(ctx, x)
+        # What the controller reads at t_k, then the sample event of t_k.
+        outs.append(enc.get_output_port(0).Eval(ctx).copy())
         ctx.SetDiscreteState(
             enc.EvalUniquePeriodicDiscreteUpdate(ctx).value().copy()
         )
-        outs.append(enc.get_output_port(0).Eval(ctx).copy())
     return np.array(outs)
 
 
