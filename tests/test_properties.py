@@ -132,6 +132,14 @@ def test_cost_is_finite_and_nonnegative_at_the_bounds(b, R, arg, recenter):
 @example(b=(-0.015625, -0.00390625, 333.0, 444.0), q=np.zeros(3),
          v=np.zeros(3), e=np.array([0.0, 0.0, -0.5]), ed=np.zeros(3),
          w_scale=1.0, fast=False)
+# Found by hypothesis: wide [nu1, nu2] let the psi* Newton iterate leave
+# the box before converging; the Newton step is now projected onto it.
+@example(b=(-424.0, -13.25, 0.5, 1.0), q=np.zeros(3), v=np.zeros(3),
+         e=np.zeros(3), ed=np.array([0.0, 0.0, 0.5]), w_scale=3.0,
+         fast=False)
+@example(b=(-423.0, -13.21875, 0.5, 1.0), q=np.zeros(3), v=np.zeros(3),
+         e=np.zeros(3), ed=np.array([0.0, 0.0, 0.5]), w_scale=3.0,
+         fast=True)
 def test_evaluate_keeps_mu_inside_nu(b, q, v, e, ed, w_scale, fast):
     """The full law (psi* from the Newton fixed point of eq 7): psi*, tau*
     inside [nu1, nu2] (to 1e-12 relative), finite, at the Riccati weights

@@ -256,7 +256,11 @@ def _psi_star(e, ed, P, ps, has_ps, cst):
             s2 * m20, s2 * m21, 1.0 + s2 * m22,
             g0, g1, g2,
         )
-        p0, p1, p2 = p0 - x0, p1 - x1, p2 - x2
+        # Projected Newton: the fixed point lies in [nu1, nu2]^3.
+        lo, hi = vr - vs, vr + vs
+        p0 = min(max(p0 - x0, lo), hi)
+        p1 = min(max(p1 - x1, lo), hi)
+        p2 = min(max(p2 - x2, lo), hi)
     return p0, p1, p2
 
 

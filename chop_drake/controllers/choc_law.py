@@ -296,6 +296,8 @@ class ChocLaw:
             J = -self.vs * (1.0 - np.tanh(arg[0, :3]) ** 2)[:, None] * M
             # g'(ps) = I - d mu_psi / d ps = I - J.
             ps = ps - np.linalg.solve(np.eye(3, dtype=dt) - J, g)
+            # Projected Newton: the fixed point lies in [nu1, nu2]^3.
+            ps = np.clip(ps, self.vr - self.vs, self.vr + self.vs)
         return ps
 
     # -- one evaluation --------------------------------------------------
@@ -573,7 +575,10 @@ class ChocLaw:
                 s2 * m20, s2 * m21, 1.0 + s2 * m22,
                 g0, g1, g2,
             )
-            p0, p1, p2 = p0 - x0, p1 - x1, p2 - x2
+            lo, hi = vr - vs, vr + vs  # Projected Newton (see above).
+            p0 = min(max(p0 - x0, lo), hi)
+            p1 = min(max(p1 - x1, lo), hi)
+            p2 = min(max(p2 - x2, lo), hi)
         return [p0, p1, p2]
 
     def _fast_evaluate(self, q, v, qr, qdr, w, stack=(), ps=None,
