@@ -198,7 +198,6 @@ def reproduce(out, force=False, duration=None, quiet=False):
             variants, Path(tmp) / "variants", change_time,
             choc_name=LABELS["choc"],
         )
-        figures = [f for f in figures]
         picture = write_diagram_picture(configs["choc"], Path(tmp))
         write_report(Path(tmp) / "report.md", metrics, LABELS, gains,
                      figures, picture, configs)

@@ -472,12 +472,6 @@ class ChocLaw:
         self._thetal = self.theta.tolist()
         self._a21 = -(1.0 + self.K3) + self.K4 * self.K2
         self._a22 = -self.K4 * (1.0 + self.K1)
-        self._cost_a0 = self.a0 * np.tanh(self.a0) - _logcosh(self.a0)
-        self._cost_c1 = 2.0 * self.vs**2 * self.r
-        self._cost_c2 = 2.0 * self.vs * self.r * self.a0
-        self._cost_a0 = float(self._cost_a0)
-        self._cost_c1l = self._cost_c1.tolist()
-        self._cost_c2l = self._cost_c2.tolist()
         self._a21l = (-(1.0 + self.K3) + self.K4 * self.K2).tolist()
         self._a22l = (-self.K4 * (1.0 + self.K1)).tolist()
         Zx = self.Zx
@@ -492,10 +486,7 @@ class ChocLaw:
         self._ZxPJc = np.ascontiguousarray((self._ZxPJ * self.colscale).T)
         self._ZxPIc = np.ascontiguousarray((self._ZxPI * self.colscale).T)
         self._sprod = self.S[basis.PI] * self.S[basis.PJ]
-        self._ones6, self._ones3 = np.ones(6), np.ones(3)
-        self._cost_c0 = float((self._cost_c1 * self._cost_a0).sum())
-        self._cost_c1c = self._cost_c1[:, None]
-        self._cost_c2c = self._cost_c2[:, None]
+        self._ones3 = np.ones(3)
         # W = [B / (2 gain r) | D / dden] and E = [B | D] less their
         # H^-1 blocks (filled per evaluation).
         W = np.zeros((6, 9))
@@ -899,19 +890,6 @@ def _floats(x):
     return x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
 
 
-def _logcosh1(a):
-    """log cosh(a) of one float (as _logcosh_fast)."""
-    a = abs(a)
-    return a + math.log1p(math.exp(-2.0 * a)) - _LOG2
-
-
-def _logcosh_fast(a):
-    """log cosh(a) = |a| + log1p(exp(-2|a|)) - log 2 (as _logcosh)."""
-    a = np.abs(a)
-    return a + np.log1p(np.exp(-2.0 * a)) - _LOG2
-
-
-_LOG2 = math.log(2.0)
 
 try:  # LAPACK's Cholesky solve without numpy.linalg's per-call overhead.
     from scipy.linalg.lapack import dposv as _dposv
