@@ -43,6 +43,14 @@ class TrajectoryConfig:
     angular_frequency: float = PAPER_OMEGA
     # Inverse-kinematics branch: "up" (elbow above the wrist line) or "down".
     elbow: str = "up"
+    # Joint-reference source: "spline" (Drake TrajectorySource of the cubic
+    # Hermite interpolant of the analytic IK, knots every spline_step, built
+    # for [0, duration]; evaluated in C++) or "ik" (IKTrajectorySource: the
+    # analytic IK in Python at every evaluation, the reference). They differ
+    # by about 1e-8 rad/s^2 at most on the paper's circle (chop-drake bench).
+    source: str = "spline"
+    # Knot spacing of the "spline" source (s).
+    spline_step: float = 0.01
 
 
 @dataclasses.dataclass

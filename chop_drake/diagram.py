@@ -2,18 +2,21 @@
 
 The block diagram (Fig. 1 of the paper)::
 
-    IKTrajectorySource --delta_ref...--> controller --tau_cmd--> torque_limits
+    reference source --delta_ref...--> controller --tau_cmd--> torque_limits
           ^                                  ^                      |
           |                                  |                     tau
           |                                state                    v
           |                                  +------------------ plant
     DisturbanceSource --------------------tau_d---------------------^
 
-The controller slot holds CHOC (feedforward + critic + Remark-3 band) or RAC,
-in the continuous or the zoh variant; everything else is shared.
+The reference source is the spline TrajectorySource (default) or the
+Python IKTrajectorySource (``trajectory.source``). The controller slot
+holds CHOC (feedforward + critic + Remark-3 band) or RAC, in the continuous
+or the zoh variant; everything else is shared.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -24,7 +27,11 @@ from chop_drake.disturbance import DisturbanceSource
 from chop_drake.hardware import ActuatorFault, Encoder, PwmQuantizer
 from chop_drake.model import PAPER_PARAMS
 from chop_drake.plant import ScorbotPlant
-from chop_drake.trajectory import CircleTrajectory, IKTrajectorySource
+from chop_drake.trajectory import (
+    CircleTrajectory,
+    IKTrajectorySource,
+    make_spline_trajectory_source,
+)
 
 
 @dataclasses.dataclass
@@ -57,6 +64,18 @@ def make_trajectory(config):
     return CircleTrajectory(
         center=t.center, radius=t.radius,
         angular_frequency=t.angular_frequency,
+    )
+
+
+def make_reference_source(config):
+    """The joint-reference source named by ``config.trajectory.source``."""
+    t = config.trajectory
+    if t.source == "ik":
+        return IKTrajectorySource(make_trajectory(config), elbow=t.elbow)
+    knots = max(int(math.ceil(config.duration / t.spline_step - 1e-9)), 1)
+    return make_spline_trajectory_source(
+        make_trajectory(config), elbow=t.elbow, t0=0.0,
+        t1=knots * t.spline_step, dt=t.spline_step,
     )
 
 
@@ -110,11 +129,7 @@ def build_diagram(config):
     builder = DiagramBuilder()
     plant = builder.AddSystem(make_plant(config))
     plant.set_name("plant")
-    traj = builder.AddSystem(
-        IKTrajectorySource(
-            make_trajectory(config), elbow=config.trajectory.elbow
-        )
-    )
+    traj = builder.AddSystem(make_reference_source(config))
     traj.set_name("trajectory")
     state_port = plant.GetOutputPort("state")
     sensed = state_port

@@ -252,3 +252,88 @@ def joint_acceleration(
     qdot = np.asarray(qdot, float)
     rhs = np.asarray(Pddot, float) - jacobian_dot(q, qdot, p).dot(qdot)
     return _solve_jacobian(q, rhs, p, rcond)
+
+
+def joint_reference_batch(
+    P, Pdot, Pddot, p=PAPER_PARAMS, elbow="up", margin=0.0,  # noqa: N803
+    times=None,
+):
+    """Vectorized :func:`inverse_kinematics`, :func:`joint_velocity` and
+    :func:`joint_acceleration` over N Cartesian samples.
+
+    The same closed-form equations on (N, 3) arrays (agrees with the scalar
+    functions to round-off; ``tests/test_trajectory.py``). Used to build
+    the spline reference source without a Python loop over the knots.
+
+    Args:
+        P, Pdot, Pddot: (N, 3) positions (m), velocities (m/s) and
+            accelerations (m/s^2).
+        p: ScorbotParams or the packed parameter vector.
+        elbow: ``"up"`` or ``"down"``, as in :func:`inverse_kinematics`.
+        margin: workspace margin (m), as in :func:`inverse_kinematics`.
+        times: optional (N,) sample times, quoted in error messages.
+
+    Returns:
+        (q, qdot, qddot), each (N, 3).
+
+    Raises:
+        UnreachableTargetError: at the FIRST unreachable sample (the scalar
+            function's message, naming the point and its time).
+        SingularConfigurationError: the Jacobian is singular at a sample.
+    """
+    l1, le, l2, l3 = (float(v) for v in _lengths(p))
+    P, Pdot, Pddot = (np.asarray(a, float).reshape(-1, 3)
+                      for a in (P, Pdot, Pddot))
+    x, y, z = P.T
+    rho = np.hypot(x, y)
+    u, w = rho - le, z - l1
+    d = np.hypot(u, w)
+    bad = ((rho <= margin) | (d < abs(l2 - l3) + margin)
+           | (d > l2 + l3 - margin) | (d == 0.0) | ~np.isfinite(d))
+    if bad.any():
+        i = int(np.argmax(bad))
+        inverse_kinematics(P[i], p, elbow, margin,
+                           None if times is None else float(times[i]))
+    phi = np.arctan2(w, u)
+    alpha = np.arccos(np.clip((l2 * l2 + d * d - l3 * l3) / (2 * l2 * d),
+                              -1.0, 1.0))
+    beta = np.arccos(np.clip((l3 * l3 + d * d - l2 * l2) / (2 * l3 * d),
+                             -1.0, 1.0))
+    sign = 1.0 if elbow == "up" else -1.0
+    q = np.stack([np.arctan2(y, x), phi + sign * alpha, phi - sign * beta],
+                 axis=1)
+    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
+    s2, c2 = np.sin(q[:, 1]), np.cos(q[:, 1])
+    s3, c3 = np.sin(q[:, 2]), np.cos(q[:, 2])
+    reach = l3 * c3 + l2 * c2 + le
+    sin23 = np.sin(q[:, 2] - q[:, 1])
+    singular = (np.abs(reach) <= 1e-10 * (l2 + l3 + le)) | (
+        np.abs(sin23) <= 1e-10
+    )
+    if singular.any():
+        i = int(np.argmax(singular))
+        _solve_jacobian(q[i], Pdot[i], p, 1e-10)
+    det = l2 * l3 * sin23
+
+    def solve(b):  # _solve_jacobian, row-wise.
+        b1 = c1 * b[:, 0] + s1 * b[:, 1]
+        b2 = -s1 * b[:, 0] + c1 * b[:, 1]
+        return np.stack([
+            b2 / reach,
+            (l3 * c3 * b1 + l3 * s3 * b[:, 2]) / det,
+            (-l2 * c2 * b1 - l2 * s2 * b[:, 2]) / det,
+        ], axis=1)
+
+    qd = solve(Pdot)
+    w1, w2, w3 = qd.T
+    reach_dot = -l3 * s3 * w3 - l2 * s2 * w2
+    jd = np.stack([  # J_dot(q, qd) qd, as jacobian_dot.
+        (-reach_dot * s1 - reach * c1 * w1) * w1
+        - l2 * (c2 * c1 * w2 - s2 * s1 * w1) * w2
+        - l3 * (c3 * c1 * w3 - s3 * s1 * w1) * w3,
+        (reach_dot * c1 - reach * s1 * w1) * w1
+        - l2 * (c2 * s1 * w2 + s2 * c1 * w1) * w2
+        - l3 * (c3 * s1 * w3 + s3 * c1 * w1) * w3,
+        -l2 * s2 * w2 * w2 - l3 * s3 * w3 * w3,
+    ], axis=1)
+    return q, qd, solve(Pddot - jd)

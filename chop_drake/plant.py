@@ -1,7 +1,16 @@
 """The Scorbot-ER plant of eqs 53-56 as a Drake LeafSystem."""
 
+import os
+
 import numpy as np
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector_,
+    DiscreteStateIndex,
+    LeafSystem_,
+    NumericParameterIndex,
+    ValueProducer,
+)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from chop_drake import model
@@ -10,6 +19,18 @@ from chop_drake.model import NUM_PARAMS, PAPER_PARAMS
 # Event period used for a one-shot parameter change (the event fires at the
 # configured time and then never again within any realistic run).
 _ONE_SHOT_PERIOD = 1.0e9
+
+
+def _plant_kernel():
+    """The numba plant_rates kernel, or None (numba absent, or
+    CHOP_DRAKE_KERNEL=python)."""
+    if os.environ.get("CHOP_DRAKE_KERNEL") == "python":
+        return None
+    try:
+        from chop_drake._model_kernels import plant_rates
+    except ImportError:
+        return None
+    return plant_rates
 
 
 @TemplateSystem.define("ScorbotPlant_")
@@ -73,6 +94,7 @@ def ScorbotPlant_(T):
                 )
             self._params = params
             self._is_float = T is float
+            self._rates = _plant_kernel() if self._is_float else None
             self._coulomb_epsilon = float(coulomb_epsilon)
             self._change_time = parameter_change_time
             self._change_factor = float(parameter_change_factor)
@@ -92,7 +114,6 @@ def ScorbotPlant_(T):
             )
             self.DeclareStateOutputPort("state", state_index)
             self._has_scale = parameter_change_time is not None
-            self._params_cache = None
             if self._has_scale:
                 self._scale_index = self.DeclareDiscreteState(
                     BasicVector_[T]([1.0])
@@ -101,6 +122,24 @@ def ScorbotPlant_(T):
                     period_sec=_ONE_SHOT_PERIOD,
                     offset_sec=float(parameter_change_time),
                     update=self.ApplyParameterChange,
+                )
+            if self._is_float:
+                # effective_params (array, list of floats) for the float
+                # path, recomputed only when the parameters or sigma_scale
+                # change.
+                tickets = {
+                    self.numeric_parameter_ticket(NumericParameterIndex(0))
+                }
+                if self._has_scale:
+                    tickets.add(self.discrete_state_ticket(
+                        DiscreteStateIndex(self._scale_index)))
+                self._params_entry = self.DeclareCacheEntry(
+                    description="effective parameters (floats)",
+                    value_producer=ValueProducer(
+                        allocate=AbstractValue.Make((None, None)).Clone,
+                        calc=self.CalcEffectiveParams,
+                    ),
+                    prerequisites_of_calc=tickets,
                 )
 
         def _construct_copy(self, other, converter=None):
@@ -148,33 +187,28 @@ def ScorbotPlant_(T):
                 np.concatenate([v, vdot])
             )
 
-        def _effective_params_list(self, context):
-            # effective_params as a list of floats, without its numpy copy
-            # and slice product: the scaled list is kept for the last
-            # (parameters, scale) seen (a value cache: any context).
-            p = context.get_numeric_parameter(0).CopyToVector().tolist()
-            if not self._has_scale:
-                return p
-            scale = context.get_discrete_state(self._scale_index)\
-                .GetAtIndex(0)
-            cached = self._params_cache
-            if cached is not None and cached[1] == scale and cached[0] == p:
-                return cached[2]
-            scaled = [v * scale for v in p[:13]] + p[13:]
-            self._params_cache = (p, scale, scaled)
-            return scaled
+        def CalcEffectiveParams(self, context, abstract_value):
+            p = np.ascontiguousarray(self.effective_params(context))
+            abstract_value.set_value((p, p.tolist()))
 
         def _calc_derivatives_float(self, context, derivatives):
-            # The same equations with Python floats (model.*_float): numpy
-            # overhead on 3-vectors dominates the arithmetic here.
-            x = context.get_continuous_state_vector().CopyToVector().tolist()
-            tau = self._tau.Eval(context).tolist()
+            # The same equations on floats: by the numba kernel
+            # (_model_kernels.plant_rates) when available, else with Python
+            # floats (model.*_float); numpy overhead on 3-vectors would
+            # dominate the arithmetic.
+            x = context.get_continuous_state_vector().CopyToVector()
+            tau = self._tau.Eval(context)
             if self._tau_d.HasValue(context):
-                td = self._tau_d.Eval(context)
-                tau = [tau[0] - td[0], tau[1] - td[1], tau[2] - td[2]]
-            p = self._effective_params_list(context)
+                tau = tau - self._tau_d.Eval(context)
+            p_array, p_list = self._params_entry.Eval(context)
+            if self._rates is not None:
+                derivatives.get_mutable_vector().SetFromVector(
+                    self._rates(x, tau, p_array, self._coulomb_epsilon)
+                )
+                return
+            x = x.tolist()
             vdot = model.forward_dynamics_float(
-                x[:3], x[3:], tau, p, self._coulomb_epsilon
+                x[:3], x[3:], tau.tolist(), p_list, self._coulomb_epsilon
             )
             derivatives.get_mutable_vector().SetFromVector(x[3:] + vdot)
 

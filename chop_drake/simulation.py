@@ -17,6 +17,7 @@ In every case the log up to ``t_stop`` is kept.
 """
 
 import dataclasses
+import math
 import signal
 import sys
 import time
@@ -72,6 +73,22 @@ class _Monitor:
         self._critic_context = None
         self._last_t = -np.inf
         self._stalled = 0
+        # Continuous critic weights are part of the root continuous state.
+        self._weights_continuous = (
+            self._critic is not None
+            and self._critic.num_continuous_states() > 0
+        )
+        self._norm2 = config.max_weight_norm ** 2
+        # Discrete critic weights change only at samples: check them once
+        # per sample period.
+        period = getattr(self._critic, "sample_period", None)
+        self._inv_period = 1.0 / period if period else None
+        self._checked_sample = None
+
+    def _sample_index(self, t):
+        if self._inv_period is None:
+            return t
+        return int(t * self._inv_period + 1e-9)
 
     def __call__(self, root_context):
         t = root_context.get_time()
@@ -80,23 +97,33 @@ class _Monitor:
             self.status = "interrupted"
             self.reason = f"SIGINT received at t = {t:.4f} s"
             return EventStatus.ReachedTermination(None, self.reason)
-        if not np.all(np.isfinite(x)):
+        # One dot product screens the whole continuous state (it holds the
+        # plant state and, for the continuous critic, its weights): finite
+        # and below max_weight_norm^2 clears both checks at once.
+        ss = float(x.dot(x))
+        if not math.isfinite(ss) and not np.all(np.isfinite(x)):
             self.status = "diverged"
             self.reason = f"non-finite state at t = {t:.4f} s"
             return EventStatus.ReachedTermination(None, self.reason)
-        self._stalled = self._stalled + 1 if t <= self._last_t else 0
-        self._last_t = max(t, self._last_t)
-        if self._stalled >= STALL_STEPS:
-            return self._stall(root_context, t)
-        if self._critic is not None:
+        if t > self._last_t:
+            self._stalled = 0
+            self._last_t = t
+        else:
+            self._stalled += 1
+            if self._stalled >= STALL_STEPS:
+                return self._stall(root_context, t)
+        if self._critic is not None and (
+            not ss <= self._norm2 if self._weights_continuous
+            else self._sample_index(t) != self._checked_sample
+        ):
+            self._checked_sample = self._sample_index(t)
             if self._critic_context is None:
                 self._critic_context = self._critic.GetMyContextFromRoot(
                     root_context
                 )
-            ctx = self._critic_context
-            w = self._critic.get_weights(ctx)
-            norm = float(np.linalg.norm(w))
-            if not np.isfinite(norm) or norm > self.config.max_weight_norm:
+            w = self._critic.get_weights(self._critic_context)
+            norm = math.sqrt(float(w.dot(w)))
+            if not math.isfinite(norm) or norm > self.config.max_weight_norm:
                 self.status = "diverged"
                 self.reason = (
                     f"critic weight norm {norm:.3g} exceeds max_weight_norm "

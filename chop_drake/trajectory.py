@@ -9,19 +9,21 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import BsplineBasis
 from pydrake.systems.framework import (
     DiagramBuilder,
     LeafSystem,
     ValueProducer,
 )
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.trajectories import BsplineTrajectory
 
 from chop_drake.kinematics import (
     UnreachableTargetError,
     _solve_jacobian,
     inverse_kinematics,
     joint_acceleration,
+    joint_reference_batch,
     joint_velocity,
 )
 from chop_drake.model import PAPER_PARAMS
@@ -31,6 +33,7 @@ __all__ = [
     "IKTrajectorySource",
     "UnreachableTargetError",
     "check_reachable",
+    "cubic_hermite_bspline",
     "joint_reference",
     "make_spline_trajectory_source",
 ]
@@ -88,6 +91,17 @@ class CircleTrajectory:
         w = self.angular_frequency
         return (
             -self.radius * w * w * np.array([np.sin(w * t), np.cos(w * t), 0.0])
+        )
+
+    def sample(self, times):
+        """(P, P_dot, P_ddot) at every entry of ``times``, each (N, 3)."""
+        w, r = self.angular_frequency, self.radius
+        wt = w * np.asarray(times, dtype=float).reshape(-1)
+        s, c, zero = np.sin(wt), np.cos(wt), np.zeros(wt.shape)
+        return (
+            self.center + r * np.stack([s, c, zero], axis=1),
+            r * w * np.stack([c, -s, zero], axis=1),
+            -r * w * w * np.stack([s, c, zero], axis=1),
         )
 
 
@@ -313,22 +327,24 @@ def make_spline_trajectory_source(
     dt=0.01,
     margin=0.0,
 ):
-    """A precomputed alternative to :class:`IKTrajectorySource`.
+    """A precomputed, C++-evaluated alternative to
+    :class:`IKTrajectorySource` (the default source of ``build_diagram``).
 
     Samples the analytic IK (delta, delta_dot) and (P, P_dot) every ``dt``
-    on [t0, t1], fits a cubic Hermite PiecewisePolynomial and serves it
-    with Drake's TrajectorySource (output_derivative_order=2), demultiplexed
-    into the same four named ports. Measured against the analytic source on
-    the paper's circle over 120 s (20000 random times): with dt = 10 ms the
-    max errors are 4e-14 rad (delta), 1e-11 rad/s, 1.2e-8 rad/s^2, with
-    dt = 1 ms 1e-15 rad, 2e-12 rad/s, 6e-9 rad/s^2 (round-off bound).
-    Evaluating all four ports costs about 10 us against about 60 us for
-    the Python IK source; building takes about 1.3 s (dt = 10 ms) or 10 s
-    (dt = 1 ms) for 120 s. The output is only meaningful on [t0, t1]:
-    beyond it TrajectorySource holds the end value with zero derivatives.
+    on [t0, t1] (vectorized: :func:`kinematics.joint_reference_batch`),
+    takes their cubic Hermite interpolant, writes it as a C^1 cubic
+    B-spline (:func:`cubic_hermite_bspline`) and serves it with Drake's
+    TrajectorySource (output_derivative_order=2), demultiplexed into the
+    same four named ports. Accuracy against the analytic source, memory and
+    build time are measured by ``chop-drake bench`` ("reference source");
+    on the paper's circle with dt = 10 ms the errors are about 4e-14 rad,
+    1e-11 rad/s and 1e-8 rad/s^2 (``tests/test_trajectory.py`` bounds
+    them). The output is only meaningful on [t0, t1]: beyond it
+    TrajectorySource holds the end value with zero derivatives.
 
     Args:
-        trajectory: Cartesian trajectory (default: the paper's circle).
+        trajectory: Cartesian trajectory (default: the paper's circle);
+            vectorized when it has ``sample(times)`` (as CircleTrajectory).
         params: ScorbotParams used by the IK.
         elbow: IK branch, ``"up"`` (default) or ``"down"``.
         t0: start time (s).
@@ -346,15 +362,20 @@ def make_spline_trajectory_source(
     trajectory = CircleTrajectory() if trajectory is None else trajectory
     n = max(int(round((t1 - t0) / dt)), 1)
     times = np.linspace(t0, t1, n + 1)
-    values = np.empty((6, n + 1))
-    slopes = np.empty((6, n + 1))
-    for i, t in enumerate(times):
-        q, qd, _, pos = joint_reference(
-            trajectory, t, params, elbow=elbow, margin=margin
+    if hasattr(trajectory, "sample"):
+        P, Pd, Pdd = trajectory.sample(times)
+        q, qd, _ = joint_reference_batch(
+            P, Pd, Pdd, params, elbow=elbow, margin=margin, times=times
         )
-        values[:, i] = np.concatenate([q, pos])
-        slopes[:, i] = np.concatenate([qd, trajectory.velocity(t)])
-    spline = PiecewisePolynomial.CubicHermite(times, values, slopes)
+    else:
+        rows = [joint_reference(trajectory, t, params, elbow=elbow,
+                                margin=margin) for t in times]
+        q, qd = (np.array([r[k] for r in rows]) for k in (0, 1))
+        P = np.array([r[3] for r in rows])
+        Pd = np.array([trajectory.velocity(t) for t in times])
+    values = np.hstack([q, P]).T
+    slopes = np.hstack([qd, Pd]).T
+    spline = cubic_hermite_bspline(times, values, slopes)
     builder = DiagramBuilder()
     source = builder.AddNamedSystem(
         "trajectory_source", TrajectorySource(spline, output_derivative_order=2)
@@ -372,3 +393,37 @@ def make_spline_trajectory_source(
     diagram = builder.Build()
     diagram.set_name("SplineTrajectorySource")
     return diagram
+
+
+def cubic_hermite_bspline(times, values, slopes):
+    """The cubic Hermite interpolant of (values, slopes) at ``times`` as a
+    Drake BsplineTrajectory.
+
+    Same curve as PiecewisePolynomial.CubicHermite, in about a fifth of its
+    memory: a C^1 cubic B-spline whose interior knots are doubled, with
+    control points the Bezier points y_i -/+ h y'_i / 3 of each segment
+    (h the adjacent interval). Drake evaluates it (and its derivatives,
+    for TrajectorySource) in C++.
+
+    Args:
+        times: (N,) strictly increasing knot times (s).
+        values: (m, N) samples.
+        slopes: (m, N) their time derivatives.
+    """
+    t = np.asarray(times, dtype=float)
+    y, yd = np.asarray(values, float), np.asarray(slopes, float)
+    if t.ndim != 1 or len(t) < 2 or not np.all(np.diff(t) > 0):
+        raise ValueError("times must be strictly increasing, 2 or more")
+    h = np.diff(t)
+    left = y[:, 1:] - yd[:, 1:] * (h / 3.0)  # before knot i (i >= 1)
+    right = y[:, :-1] + yd[:, :-1] * (h / 3.0)  # after knot i (i < N-1)
+    inner = np.empty((y.shape[0], 2 * len(h)))
+    inner[:, 0::2], inner[:, 1::2] = right, left
+    points = np.hstack([y[:, :1], inner, y[:, -1:]])
+    knots = np.concatenate(
+        [[t[0]] * 4, np.repeat(t[1:-1], 2), [t[-1]] * 4]
+    )
+    return BsplineTrajectory(
+        BsplineBasis(4, knots),
+        [points[:, [k]] for k in range(points.shape[1])],
+    )

@@ -53,6 +53,9 @@ MULTIPLE_RTOL = 1.0e-9
 # The fastest reference circle (rad/s): far beyond what the torque bounds
 # can follow; above it the integrator crawls.
 MAX_ANGULAR_FREQUENCY = 1.0e3
+# The most knots of a "spline" reference source: about 1.3 kB each (peak,
+# measured while building), so about 400 MB.
+MAX_SPLINE_KNOTS = 300_000
 
 
 def validate_config(config):
@@ -144,6 +147,20 @@ def _validate_trajectory(config):
         _fail("trajectory.angular_frequency", t.angular_frequency,
               f"must be <= {MAX_ANGULAR_FREQUENCY:g} rad/s")
     _choice("trajectory.elbow", t.elbow, ("up", "down"))
+    _choice("trajectory.source", t.source, ("spline", "ik"))
+    _positive("trajectory.spline_step", t.spline_step)
+    if t.source == "spline":
+        # A quarter of a revolution per knot at most; the knot count bounds
+        # memory.
+        limit = min(0.1, 0.25 / t.angular_frequency)
+        if t.spline_step > limit:
+            _fail("trajectory.spline_step", t.spline_step,
+                  f"must be <= {limit:.3g} s (0.1 s and a quarter of a "
+                  f"revolution, 0.25 / angular_frequency)")
+        if config.duration / t.spline_step > MAX_SPLINE_KNOTS:
+            _fail("trajectory.spline_step", t.spline_step,
+                  f"duration / spline_step must be <= {MAX_SPLINE_KNOTS:g} "
+                  f"knots (memory); use a larger step or source: ik")
     from chop_drake.diagram import make_trajectory
     from chop_drake.kinematics import UnreachableTargetError
     from chop_drake.trajectory import check_reachable

@@ -277,6 +277,14 @@ RULES = [
     ),
     ("simulator: {max_step_size: 0}", r"^simulator.max_step_size = 0"),
     ("simulator: {accuracy: 0}", r"^simulator.accuracy = 0"),
+    ("trajectory: {source: table}", r"^trajectory.source = 'table'"),
+    ("trajectory: {spline_step: 0}", r"^trajectory.spline_step = 0"),
+    ("trajectory: {spline_step: 0.5}", r"^trajectory.spline_step = 0.5: .*<="),
+    (
+        "duration: 4000\nlog_period: 1.0\n"
+        "trajectory: {spline_step: 0.01}",
+        r"^trajectory.spline_step = 0.01: duration / spline_step",
+    ),
 ]
 
 
@@ -298,6 +306,8 @@ def test_validation_rule(data, message):
         "controller: rac\nvariant: zoh",
         "choc: {preset: paper}",
         "disturbance: {kind: step, step_time: 0}",
+        # The knot limit binds only the spline source.
+        "duration: 4000\nlog_period: 1.0\ntrajectory: {source: ik}",
         "disturbance: {kind: sine, amplitude: [-0.1, 0, 0.1]}",
         "initial_weights: [" + ", ".join(["0.5"] * 21) + "]",
         "initial_weights: zero",

@@ -4,6 +4,7 @@ functions vs the scalar-generic ones, the IK source's fast circle vs
 joint_reference, and short closed loops with every fast path on vs off."""
 
 import dataclasses
+import os
 import warnings
 
 import numpy as np
@@ -157,6 +158,19 @@ def test_plant_float_path_matches_autodiff_path(eps):
     plant.GetInputPort("tau").FixValue(ctx, tau)
     plant.GetInputPort("tau_d").FixValue(ctx, [0.01, 0.02, -0.01])
     fast = plant.EvalTimeDerivatives(ctx).CopyToVector()
+    # The numba kernel (when installed) and the Python-float path agree.
+    numba_plant = HAVE_NUMBA and os.environ.get("CHOP_DRAKE_KERNEL") != (
+        "python"
+    )
+    assert (plant._rates is not None) == numba_plant
+    rates, plant._rates = plant._rates, None
+    ctx_py = plant.CreateDefaultContext()
+    ctx_py.SetContinuousState(x)
+    plant.GetInputPort("tau").FixValue(ctx_py, tau)
+    plant.GetInputPort("tau_d").FixValue(ctx_py, [0.01, 0.02, -0.01])
+    python_floats = plant.EvalTimeDerivatives(ctx_py).CopyToVector()
+    plant._rates = rates
+    np.testing.assert_allclose(fast, python_floats, rtol=1e-13, atol=1e-15)
     plant._is_float = False  # the generic (reference) path
     ctx2 = plant.CreateDefaultContext()
     ctx2.SetContinuousState(x)
@@ -259,3 +273,25 @@ def test_closed_loop_fast_matches_reference(variant, kernel):
     scale = np.abs(b.log["weights"]).max()
     np.testing.assert_allclose(a.log["weights"], b.log["weights"], rtol=0,
                                atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize("variant", ["continuous", "zoh"])
+def test_closed_loop_spline_source_matches_ik_source(variant):
+    from chop_drake.simulation import simulate
+
+    runs = [
+        simulate(load_config(data=(
+            f"duration: 2.0\nvariant: {variant}\n"
+            f"trajectory: {{source: {source}}}\n"
+            "parameter_change: {time: 1.0}\n"
+            "windows: [[0.0, 1.0], [1.0, 2.0]]"
+        )))
+        for source in ("spline", "ik")
+    ]
+    a, b = runs
+    assert a.status == b.status == "ok"
+    # The sources differ by ~1e-8 rad/s^2 (delta_ref_ddot) at most.
+    np.testing.assert_allclose(a.log["delta"], b.log["delta"], rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(a.log["delta_ref"], b.log["delta_ref"],
+                               rtol=0, atol=1e-12)

@@ -3,9 +3,12 @@
 import numpy as np
 import pytest
 
+from chop_drake.config import load_config
+from chop_drake.diagram import make_reference_source
 from chop_drake.kinematics import (
     UnreachableTargetError,
     forward_kinematics,
+    joint_reference_batch,
 )
 from chop_drake.model import PAPER_PARAMS
 from chop_drake.trajectory import (
@@ -13,6 +16,7 @@ from chop_drake.trajectory import (
     CircleTrajectory,
     IKTrajectorySource,
     check_reachable,
+    cubic_hermite_bspline,
     joint_reference,
     make_spline_trajectory_source,
 )
@@ -181,3 +185,67 @@ def test_spline_source_rejects_unreachable():
         make_spline_trajectory_source(
             CircleTrajectory(radius=0.2), PAPER_PARAMS, t1=20.0, dt=0.1
         )
+
+
+@pytest.mark.parametrize("elbow", ["up", "down"])
+def test_joint_reference_batch_matches_scalar(elbow):
+    traj = CircleTrajectory(
+        center=[0.3, 0.05, 0.45], radius=0.06, angular_frequency=0.7
+    )
+    times = np.linspace(0.0, 20.0, 53)
+    P, Pd, Pdd = traj.sample(times)
+    q, qd, qdd = joint_reference_batch(P, Pd, Pdd, elbow=elbow, times=times)
+    for i, t in enumerate(times):
+        want = joint_reference(traj, t, elbow=elbow)
+        np.testing.assert_allclose(P[i], want[3], rtol=0, atol=1e-15)
+        for got, ref in zip((q[i], qd[i], qdd[i]), want[:3], strict=False):
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+
+
+def test_joint_reference_batch_names_first_unreachable_time():
+    traj = CircleTrajectory(radius=0.2)
+    times = np.linspace(0.0, 25.0, 251)
+    with pytest.raises(UnreachableTargetError) as info:
+        joint_reference_batch(*traj.sample(times), times=times)
+    with pytest.raises(UnreachableTargetError) as first:
+        check_reachable(traj, 0.0, 25.0, 0.1)
+    assert str(info.value) == str(first.value)
+
+
+def test_cubic_hermite_bspline_is_exact_on_cubics():
+    # Non-uniform knots; a cubic is its own Hermite interpolant.
+    t = np.array([0.0, 0.3, 0.35, 1.0, 1.7, 2.0])
+    coeffs = np.array([[1.0, -2.0, 0.5, 0.25], [0.0, 1.0, -1.0, 3.0]])
+
+    def f(s, k=0):  # coefficients highest power first
+        return np.array([np.polyval(np.polyder(c, k), s) for c in coeffs])
+
+    spline = cubic_hermite_bspline(
+        t, np.stack([f(s) for s in t], 1), np.stack([f(s, 1) for s in t], 1)
+    )
+    for s in np.linspace(0.0, 2.0, 41):
+        np.testing.assert_allclose(spline.value(s)[:, 0], f(s), atol=1e-12)
+        np.testing.assert_allclose(
+            spline.EvalDerivative(s, 2)[:, 0], f(s, 2), atol=1e-9
+        )
+    with pytest.raises(ValueError, match="increasing"):
+        cubic_hermite_bspline([0.0, 0.0], np.zeros((1, 2)), np.zeros((1, 2)))
+
+
+def test_spline_reference_source_long_horizon():
+    # The diagram's default source, over the paper's 120 s (each port at
+    # times between knots).
+    config = load_config(data="duration: 120.0\n")
+    source = make_reference_source(config)
+    analytic = IKTrajectorySource()
+    sc, ac = source.CreateDefaultContext(), analytic.CreateDefaultContext()
+    tolerances = (1e-12, 1e-10, 5e-8, 1e-12)
+    for t in np.linspace(0.0, 120.0, 61)[1:] - 0.0047:
+        got = _eval_all(source, sc, t)
+        want = _eval_all(analytic, ac, t)
+        for g, w, tol in zip(got, want, tolerances, strict=False):
+            np.testing.assert_allclose(g, w, atol=tol)
+    ik = make_reference_source(
+        load_config(data="trajectory: {source: ik}\n")
+    )
+    assert isinstance(ik, IKTrajectorySource)

@@ -196,6 +196,10 @@ class DiscreteRac(LeafSystem):
             prerequisites_of_calc={self.xd_ticket()},
         )
 
+    @property
+    def sample_period(self):
+        return self._T
+
     def get_weights(self, context):
         return context.get_discrete_state(self._xd).value()[:-3].copy()
 
