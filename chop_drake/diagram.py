@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from chop_drake.controllers.saturation import make_physical_saturation
 from chop_drake.disturbance import DisturbanceSource
@@ -55,7 +55,10 @@ class DiagramHandles:
     trajectory: object
     controller: ControllerPorts
     disturbance: object
+    # Logged signal name -> its columns in the logger's vector.
     loggers: dict
+    # The VectorLogSink of every logged signal (one Multiplexer ahead).
+    logger: object
 
 
 def make_trajectory(config):
@@ -179,29 +182,34 @@ def build_diagram(config):
     if disturbance is not None:
         logs["tau_d"] = disturbance.GetOutputPort("tau_d")
     logs.update(ctrl.logs)
-    loggers = {}
-    for name, port in logs.items():
-        logger = LogVectorOutput(port, builder, period)
-        logger.set_name(f"log_{name}")
-        loggers[name] = logger
+    # One C++ Multiplexer and one logger for every signal: a logger per
+    # signal costs a periodic event and a cache check each per step.
+    sizes = [port.size() for port in logs.values()]
+    mux = builder.AddNamedSystem("log_mux", Multiplexer(sizes))
+    layout, start = {}, 0
+    for i, (name, port) in enumerate(logs.items()):
+        builder.Connect(port, mux.get_input_port(i))
+        layout[name] = slice(start, start + sizes[i])
+        start += sizes[i]
+    logger = LogVectorOutput(mux.get_output_port(0), builder, period)
+    logger.set_name("log")
     diagram = builder.Build()
     diagram.set_name("chop_drake")
     return DiagramHandles(
         diagram=diagram, plant=plant, trajectory=traj, controller=ctrl,
-        disturbance=disturbance, loggers=loggers,
+        disturbance=disturbance, loggers=layout, logger=logger,
     )
 
 
 def collect_log(handles, context):
     """The logged signals as arrays with time along the first axis."""
-    out = {}
-    t = None
-    for name, logger in handles.loggers.items():
-        log = logger.FindLog(context)
-        if t is None:
-            t = np.array(log.sample_times())
-        out[name] = np.array(log.data()).T
-    out["t"] = t
+    log = handles.logger.FindLog(context)
+    data = np.array(log.data()).T
+    out = {
+        name: np.ascontiguousarray(data[:, sl])
+        for name, sl in handles.loggers.items()
+    }
+    out["t"] = np.array(log.sample_times())
     state = out.pop("state")
     out["delta"] = state[:, :3]
     out["psi"] = state[:, 3:]

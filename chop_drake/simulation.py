@@ -84,11 +84,8 @@ class _Monitor:
         period = getattr(self._critic, "sample_period", None)
         self._inv_period = 1.0 / period if period else None
         self._checked_sample = None
-
-    def _sample_index(self, t):
-        if self._inv_period is None:
-            return t
-        return int(t * self._inv_period + 1e-9)
+        # Returned by every successful check (the C++ side copies it).
+        self._succeeded = EventStatus.Succeeded()
 
     def __call__(self, root_context):
         t = root_context.get_time()
@@ -112,11 +109,16 @@ class _Monitor:
             self._stalled += 1
             if self._stalled >= STALL_STEPS:
                 return self._stall(root_context, t)
-        if self._critic is not None and (
-            not ss <= self._norm2 if self._weights_continuous
-            else self._sample_index(t) != self._checked_sample
-        ):
-            self._checked_sample = self._sample_index(t)
+        if self._critic is None:
+            check = False
+        elif self._weights_continuous:
+            check = not ss <= self._norm2
+        else:
+            sample = (t if self._inv_period is None
+                      else int(t * self._inv_period + 1e-9))
+            check = sample != self._checked_sample
+            self._checked_sample = sample
+        if check:
             if self._critic_context is None:
                 self._critic_context = self._critic.GetMyContextFromRoot(
                     root_context
@@ -139,7 +141,7 @@ class _Monitor:
             sys.stderr.flush()
             steps = 50 if tty else 10
             self._next_report = t + max(self.config.duration / steps, 0.1)
-        return EventStatus.Succeeded()
+        return self._succeeded
 
     def _stall(self, root_context, t):
         try:

@@ -130,6 +130,8 @@ class DiscreteChoc(LeafSystem):
         """One sample: the next discrete state from the current one."""
         law = self._law
         dt = law.dtype
+        if dt == np.float64 and type(xd) is np.ndarray:
+            return self._step64(xd, x, qr, qdr, qddr)
         # asanyarray: keeps ndarray subclasses (the flop counter's).
         xd = np.asanyarray(xd)
         x, qr, qdr, qddr = (np.asanyarray(a).astype(dt, copy=False)
@@ -148,6 +150,26 @@ class DiscreteChoc(LeafSystem):
             out[_PEND_A], out[_PEND_STAR] = tau_a, s.mu[3:]
         else:
             out[_TAU_A], out[_TAU_STAR] = tau_a, s.mu[3:]
+        return out
+
+    def _step64(self, xd, x, qr, qdr, qddr):
+        # :meth:`step` for plain float64 arrays: the same arithmetic
+        # without the dtype casts and copies.
+        law = self._law
+        q, v = x[:3], x[3:]
+        s = law.evaluate(q, v, qr, qdr, xd[_W], ps=xd[_PSI])
+        tau_star = s.mu[3:]
+        tau_a = law.tau_a(q, v, qr, qdr, qddr, s.Z, tau_star,
+                          s.psi_star_dot)
+        out = xd.astype(np.float64)  # a copy
+        out[_W] = xd[_W] + self._period * s.wdot
+        out[_PSI] = s.mu[:3]
+        out[_BELLMAN] = s.bellman
+        if self._delay:
+            out[_TAU_A], out[_TAU_STAR] = xd[_PEND_A], xd[_PEND_STAR]
+            out[_PEND_A], out[_PEND_STAR] = tau_a, tau_star
+        else:
+            out[_TAU_A], out[_TAU_STAR] = tau_a, tau_star
         return out
 
     def Sample(self, context, discrete_state):
