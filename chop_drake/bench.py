@@ -51,6 +51,9 @@ CASES = {
     "rac_sign": (PAPER + "controller: rac\n", 0.5, None),
 }
 
+# Concurrent-learning stack sizes P of the scaling table.
+STACK_SIZES = (0, 7, 14, 21)
+
 TIGHT = (
     "simulator: {integration_scheme: runge_kutta5, accuracy: 1.0e-9, "
     "max_step_size: 0.01}\n"
@@ -306,16 +309,46 @@ def accuracy(duration, windows="", yaml=PAPER):
         diff = np.abs(np.subtract(ea, eb))
         rows.append({
             "window": [a["t0"], a["t1"]],
+            "tight_rad": [float(v) for v in eb],
             "max_abs_diff_rad": float(diff.max()),
             "max_rel_diff": float((diff / np.abs(eb)).max()),
         })
     return {
         "duration_s": duration,
+        "tight": TIGHT.strip(),
         "max_abs_delta_diff_rad": float(dx[:, :3].max()),
         "max_abs_delta_dot_diff_rad_s": float(dx[:, 3:].max()),
         "metric_windows": rows,
         "default_steps": stats["integrator_steps"],
+        "tight_steps": tight.stats["integrator_steps"],
     }
+
+
+def reference_source_info(duration=120.0, samples=2000):
+    """Build time of the default (spline) reference source for
+    ``duration`` and its largest deviation from the Python IK source at
+    random times (per port)."""
+    from chop_drake.diagram import make_reference_source
+
+    config = _config(PAPER, duration)
+    t0 = time.perf_counter()
+    spline = make_reference_source(config)
+    build = time.perf_counter() - t0
+    ik = make_reference_source(_config(
+        PAPER + "trajectory: {source: ik}\n", duration
+    ))
+    sc, ic = spline.CreateDefaultContext(), ik.CreateDefaultContext()
+    names = ("delta_ref", "delta_ref_dot", "delta_ref_ddot", "p_desired")
+    err = dict.fromkeys(names, 0.0)
+    for t in np.random.default_rng(0).uniform(0.0, duration, samples):
+        sc.SetTime(t)
+        ic.SetTime(t)
+        for name in names:
+            d = np.abs(spline.GetOutputPort(name).Eval(sc)
+                       - ik.GetOutputPort(name).Eval(ic)).max()
+            err[name] = max(err[name], float(d))
+    return {"duration_s": duration, "build_s": build,
+            "max_abs_diff_vs_ik": err}
 
 
 def jit_info():
@@ -403,26 +436,53 @@ def main(args):
                     f"log_period: {period}\nwindows: [[10.0, 30.0]]\n",
                 )
             )
+        # The concurrent-learning sum of eq 39 (the paper learner, whose
+        # stack holds up to P recorded points): frozen points (the paper
+        # preset: a sum over stored Psi_i) and recomputed ones (the law
+        # re-evaluated at each recorded state).
+        for points in ("frozen", "recomputed"):
+            for size in STACK_SIZES:
+                scaling.append(
+                    bench_case(
+                        f"stack P={size} {points}", PAPER, 30.0, 1,
+                        f"choc: {{preset: paper, stack_size: {size}, "
+                        f"stack_points: {points}}}\n"
+                        "windows: [[10.0, 30.0]]\n",
+                    )
+                )
         report["scaling"] = scaling
         print("\nscaling (choc continuous):")
         _print_table(scaling)
 
-    acc = accuracy(3.0 if quick else 20.0, "windows: [[1.0, 3.0]]\n" if
-                   quick else "windows: [[5.0, 10.0], [10.0, 20.0]]\n")
-    report["accuracy_default_vs_tight"] = acc
+    ref = reference_source_info(20.0 if quick else 120.0)
+    report["reference_source"] = ref
     print(
-        f"\naccuracy of the default integrator vs tight "
-        f"(runge_kutta5, 1e-9) over {acc['duration_s']:g} s: "
-        f"max |delta diff| {acc['max_abs_delta_diff_rad']:.2e} rad, "
-        f"max |delta_dot diff| {acc['max_abs_delta_dot_diff_rad_s']:.2e} "
-        f"rad/s"
+        f"\nreference source (spline, {ref['duration_s']:g} s): built in "
+        f"{ref['build_s']:.3f} s; max |spline - IK|: "
+        + ", ".join(f"{k} {v:.1e}" for k, v in
+                    ref["max_abs_diff_vs_ik"].items())
     )
-    for row in acc["metric_windows"]:
+    report["accuracy_default_vs_tight"] = {}
+    for variant in ("continuous", "zoh"):
+        yaml = PAPER + f"variant: {variant}\n"
+        if quick:
+            acc = accuracy(3.0, "windows: [[1.0, 3.0]]\n", yaml)
+        else:
+            acc = accuracy(120.0, "", yaml)
+        report["accuracy_default_vs_tight"][variant] = acc
         print(
-            f"  window {row['window']}: max joint-error metric diff "
-            f"{row['max_abs_diff_rad']:.2e} rad "
-            f"({100 * row['max_rel_diff']:.3f} %)"
+            f"\naccuracy of the default integrator vs tight ({TIGHT.strip()})"
+            f", {variant}, {acc['duration_s']:g} s: max |delta diff| "
+            f"{acc['max_abs_delta_diff_rad']:.2e} rad, max |delta_dot diff| "
+            f"{acc['max_abs_delta_dot_diff_rad_s']:.2e} rad/s"
         )
+        for row in acc["metric_windows"]:
+            print(
+                f"  window {row['window']}: max joint-error metric diff "
+                f"{row['max_abs_diff_rad']:.2e} rad "
+                f"({100 * row['max_rel_diff']:.2f} % of the tight "
+                f"{max(row['tight_rad']):.2e} rad)"
+            )
     report["peak_rss_mb"] = peak_rss_mb()
     print(f"\npeak RSS: {report['peak_rss_mb']:.0f} MB")
     if out_path:

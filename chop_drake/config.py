@@ -111,9 +111,13 @@ class PlantConfig:
 
 
 def _default_simulator():
+    # Chosen by measurement (chop-drake bench, "accuracy"): RK3 with error
+    # control at accuracy 1e-3 moves every paper-scenario metric by at most
+    # 2e-6 rad against runge_kutta5 at 1e-9, in both variants; 1e-4 takes
+    # 1.6x the steps in the zoh variant (1.3e-6 rad at worst, not 1.6e-6).
     config = SimulatorConfig()
     config.integration_scheme = "runge_kutta3"
-    config.accuracy = 1.0e-4
+    config.accuracy = 1.0e-3
     config.max_step_size = 0.01
     return config
 
@@ -155,7 +159,8 @@ class Config:
     # Critic start: zero (the paper) | riccati (the linearized game's
     # solution at delta(0)) | a list of 21 weights.
     initial_weights: typing.Union[list[float], str] = "zero"
-    # Drake integrator settings.
+    # Drake integrator settings (default: runge_kutta3, accuracy 1e-3,
+    # max_step_size 0.01, error control on).
     simulator: SimulatorConfig = dataclasses.field(
         default_factory=_default_simulator
     )

@@ -1,0 +1,43 @@
+"""``chop-drake bench --quick`` runs end to end and reports every section.
+
+No timing is asserted here (the benchmark is the place for speed figures);
+the test checks that each section ran, that its numbers are well formed,
+and that the default integrator stays within the stated accuracy of the
+tight run on the short scenario.
+"""
+
+import json
+import math
+
+import pytest
+
+from chop_drake.cli import main
+
+
+@pytest.mark.slow
+def test_bench_quick_writes_every_section(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--repeat", "1", "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["quick"] and report["repeat"] == 1
+    assert {c["case"] for c in report["cases"]} >= {
+        "choc_continuous", "choc_zoh", "rac_tanh"
+    }
+    for case in report["cases"]:
+        assert case["status"] == "ok", case["case"]
+        assert case["integrator_steps"] > 0
+        assert case["derivative_evaluations"] >= case["integrator_steps"]
+        w = case["wall_s"]
+        assert 0 < w["min"] <= w["median"] <= w["max"]
+    micro = report["microbenchmarks_us"]
+    assert all(v > 0 and math.isfinite(v) for v in micro.values())
+    ref = report["reference_source"]
+    assert ref["max_abs_diff_vs_ik"]["delta_ref"] < 1e-12
+    assert ref["max_abs_diff_vs_ik"]["delta_ref_ddot"] < 1e-6
+    for variant in ("continuous", "zoh"):
+        acc = report["accuracy_default_vs_tight"][variant]
+        assert acc["tight_steps"] > acc["default_steps"]
+        for row in acc["metric_windows"]:
+            assert row["max_abs_diff_rad"] < 1e-5, (variant, row)
+    assert 0 < report["peak_rss_mb"] < 2000
+    assert "us/eval" in capsys.readouterr().out
