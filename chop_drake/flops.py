@@ -138,7 +138,7 @@ def step_cost(controller, samples=200):
     from chop_drake.controllers.discrete import DiscreteChoc
 
     ctx = controller.CreateDefaultContext()
-    xd = ctx.get_discrete_state_vector().CopyToVector()
+    xd = controller.get_packed_state(ctx)
     law = controller.law
     x = np.concatenate([law.q_init + 1e-3, [0.01, -0.02, 0.01]])
     ref = (law.q_init, np.zeros(3), np.zeros(3))

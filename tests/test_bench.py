@@ -34,10 +34,13 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
     ref = report["reference_source"]
     assert ref["max_abs_diff_vs_ik"]["delta_ref"] < 1e-12
     assert ref["max_abs_diff_vs_ik"]["delta_ref_ddot"] < 1e-6
-    for variant in ("continuous", "zoh"):
+    # The quick window is the initial 0.83 rad transient: the README states
+    # the default's deviation from the tight run there (about 1e-7 rad
+    # continuous, 3e-5 rad zoh; the paper-scenario windows are within 2e-6).
+    for variant, bound in (("continuous", 1e-6), ("zoh", 5e-5)):
         acc = report["accuracy_default_vs_tight"][variant]
         assert acc["tight_steps"] > acc["default_steps"]
         for row in acc["metric_windows"]:
-            assert row["max_abs_diff_rad"] < 1e-5, (variant, row)
+            assert row["max_abs_diff_rad"] < bound, (variant, row)
     assert 0 < report["peak_rss_mb"] < 2000
     assert "us/eval" in capsys.readouterr().out

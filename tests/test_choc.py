@@ -242,8 +242,8 @@ def test_discrete_step_by_hand(law):
     q, v = Q0 + 1e-3, np.array([0.02, 0.01, 0.0])
     qr, qdr, qddr = Q0, np.zeros(3), np.zeros(3)
     _fix_inputs(ctrl, ctx, q, v, qr, qdr, qddr)
-    xd = ctx.get_discrete_state_vector().CopyToVector()
-    nxt = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value()
+    xd = ctrl.get_packed_state(ctx)
+    nxt = ctrl.get_packed_state(ctrl.EvalUniquePeriodicDiscreteUpdate(ctx))
     step = law.evaluate(q, v, qr, qdr, w0, ps=xd[21:24])
     np.testing.assert_allclose(nxt[:21], w0 + T * step.wdot)
     np.testing.assert_allclose(nxt[27:30], step.mu[3:])
@@ -251,6 +251,14 @@ def test_discrete_step_by_hand(law):
         nxt[24:27], law.tau_a(q, v, qr, qdr, qddr, step.Z, step.mu[3:],
                               step.psi_star_dot)
     )
+    # The state output ports serve the groups of the packed state.
+    ctrl.set_packed_state(ctx, nxt)
+    for name, sl in (("weights", slice(0, 21)), ("psi_star", slice(21, 24)),
+                     ("tau_a", slice(24, 27)), ("tau_star", slice(27, 30)),
+                     ("bellman_error", slice(30, 32))):
+        np.testing.assert_array_equal(
+            ctrl.GetOutputPort(name).Eval(ctx), nxt[sl]
+        )
 
 
 @pytest.mark.parametrize("variant", ["continuous", "zoh"])

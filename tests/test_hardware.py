@@ -59,7 +59,9 @@ def test_float32_step_differs_from_float64_by_rounding_only(config):
         ctrl = DiscreteChoc(make_law(config, dtype=dtype), w0, T)
         ctx = ctrl.CreateDefaultContext()
         _fix(ctrl, ctx, x, qr)
-        out[dtype] = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).value()
+        out[dtype] = ctrl.get_packed_state(
+            ctrl.EvalUniquePeriodicDiscreteUpdate(ctx)
+        )
     a, b = out[np.float64], out[np.float32]
     # Every stored value of the float32 step is a float32 number...
     assert np.all(b[:30] == b[:30].astype(np.float32))
@@ -82,8 +84,10 @@ def test_delay_shifts_the_torque_and_nothing_else(config):
         seq = []
         for x in states:
             _fix(ctrl, ctx, x, qr)
-            nxt = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).value().copy()
-            ctx.SetDiscreteState(nxt)
+            nxt = ctrl.get_packed_state(
+                ctrl.EvalUniquePeriodicDiscreteUpdate(ctx)
+            )
+            ctrl.set_packed_state(ctx, nxt)
             seq.append(nxt)
         xs[name] = seq
     # Weights and psi* evolve identically.

@@ -36,6 +36,12 @@ _BELLMAN = slice(30, 32)
 _PEND_A = slice(32, 35)
 _PEND_STAR = slice(35, 38)
 _SIZE = 38
+# The discrete-state groups, in packed order, and the outputs they serve.
+_GROUPS = (_W, _PSI, _TAU_A, _TAU_STAR, _BELLMAN, slice(32, 38))
+_OUTPUTS = (  # (name, group), in the documented port order
+    ("tau_a", 2), ("tau_star", 3), ("psi_star", 1), ("weights", 0),
+    ("bellman_error", 4),
+)
 
 
 class DiscreteChoc(LeafSystem):
@@ -88,7 +94,12 @@ class DiscreteChoc(LeafSystem):
         )
         x0 = np.zeros(_SIZE)
         x0[_W] = initial_weights
-        self._xd = self.DeclareDiscreteState(BasicVector(x0))
+        # One discrete-state group per output (Drake's state output ports
+        # serve them in C++) and one for the pending torques; packed in
+        # this order they give the _SIZE-vector of :meth:`step`.
+        self._groups = [
+            self.DeclareDiscreteState(BasicVector(x0[sl])) for sl in _GROUPS
+        ]
         # The first sample at t = 0 is taken at initialization; the periodic
         # event then fires at T, 2T, ...
         self.DeclareInitializationDiscreteUpdateEvent(self.Sample)
@@ -96,15 +107,8 @@ class DiscreteChoc(LeafSystem):
             period_sec=self._period, offset_sec=self._period,
             update=self.Sample,
         )
-        for name, sl in (
-            ("tau_a", _TAU_A), ("tau_star", _TAU_STAR), ("psi_star", _PSI),
-            ("weights", _W), ("bellman_error", _BELLMAN),
-        ):
-            self.DeclareVectorOutputPort(
-                name=name, size=sl.stop - sl.start,
-                calc=self._make_output(sl),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
+        for name, group in _OUTPUTS:
+            self.DeclareStateOutputPort(name, self._groups[group])
 
     @property
     def law(self):
@@ -114,17 +118,28 @@ class DiscreteChoc(LeafSystem):
     def sample_period(self):
         return self._period
 
-    def _make_output(self, sl):
-        def calc(context, output):
-            output.SetFromVector(
-                context.get_discrete_state(self._xd).value()[sl]
-            )
-
-        return calc
-
     def get_weights(self, context):
         """The 21 critic weights in ``context``."""
-        return context.get_discrete_state(self._xd).value()[_W].copy()
+        return context.get_discrete_state(self._groups[0]).value().copy()
+
+    def get_packed_state(self, state):
+        """The discrete state as the one vector :meth:`step` maps
+        (weights, psi*, tau^a, tau*, Bellman errors, pending torques), from
+        a Context or a DiscreteValues (e.g. what
+        ``EvalUniquePeriodicDiscreteUpdate`` returns)."""
+        if hasattr(state, "get_discrete_state"):
+            parts = [state.get_discrete_state(g).value() for g in self._groups]
+        else:
+            parts = [state.get_vector(g).value() for g in self._groups]
+        return np.concatenate(parts)
+
+    def set_packed_state(self, state, packed):
+        """Writes a :meth:`get_packed_state` vector into ``state`` (a
+        Context or a DiscreteValues)."""
+        if hasattr(state, "get_mutable_discrete_state"):
+            state = state.get_mutable_discrete_state()
+        for g, sl in zip(self._groups, _GROUPS, strict=True):
+            state.get_mutable_vector(g).SetFromVector(packed[sl])
 
     def step(self, xd, x, qr, qdr, qddr):
         """One sample: the next discrete state from the current one."""
@@ -173,12 +188,14 @@ class DiscreteChoc(LeafSystem):
         return out
 
     def Sample(self, context, discrete_state):
-        xd = context.get_discrete_state(self._xd).value()
         out = self.step(
-            xd, self._state.Eval(context), self._ref.Eval(context),
-            self._ref_dot.Eval(context), self._ref_ddot.Eval(context),
+            self.get_packed_state(context), self._state.Eval(context),
+            self._ref.Eval(context), self._ref_dot.Eval(context),
+            self._ref_ddot.Eval(context),
         )
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(out)
+        groups = self._groups if self._delay else self._groups[:-1]
+        for g, sl in zip(groups, _GROUPS, strict=False):
+            discrete_state.get_mutable_vector(g).SetFromVector(out[sl])
 
 
 def add_discrete_choc(builder, config, state_port, traj_source):
