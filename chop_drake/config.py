@@ -110,14 +110,23 @@ class PlantConfig:
     )
 
 
-def _default_simulator():
-    # Chosen by measurement (chop-drake bench, "accuracy"): RK3 with error
-    # control at accuracy 1e-3 moves every paper-scenario metric by at most
-    # 2e-6 rad against runge_kutta5 at 1e-9, in both variants; 1e-4 takes
-    # 1.6x the steps in the zoh variant (1.3e-6 rad at worst, not 1.6e-6).
+# Integrator accuracy by variant, chosen by measurement (``chop-drake
+# bench``, "accuracy"; runge_kutta3 with error control, max step 10 ms):
+# - continuous: the critic's learning law is part of the ODE. At 1e-4 the
+#   paper-scenario metrics are within 5e-7 rad of runge_kutta5 at 1e-9; the
+#   paper preset's stiff learner needs it (its 10-60 s metric is 0.050 rad
+#   at 1e-4, 1e-5 and 1e-6, but 0.233 at 1e-3). The steps are bound by the
+#   10 ms maximum anyway: 1e-3 would save only 5 %.
+# - zoh: only the plant is integrated, between samples. At 1e-3 every
+#   paper-scenario metric is within 2e-6 rad of the tight run (3e-5 rad in
+#   the first seconds' 0.83 rad transient); 1e-4 takes 1.6x the steps.
+DEFAULT_ACCURACY = {"continuous": 1.0e-4, "zoh": 1.0e-3}
+
+
+def _default_simulator(variant="continuous"):
     config = SimulatorConfig()
     config.integration_scheme = "runge_kutta3"
-    config.accuracy = 1.0e-3
+    config.accuracy = DEFAULT_ACCURACY.get(variant, 1.0e-4)
     config.max_step_size = 0.01
     return config
 
@@ -159,8 +168,9 @@ class Config:
     # Critic start: zero (the paper) | riccati (the linearized game's
     # solution at delta(0)) | a list of 21 weights.
     initial_weights: typing.Union[list[float], str] = "zero"
-    # Drake integrator settings (default: runge_kutta3, accuracy 1e-3,
-    # max_step_size 0.01, error control on).
+    # Drake integrator settings. Default: runge_kutta3 with error control,
+    # max_step_size 0.01, accuracy DEFAULT_ACCURACY[variant] (1e-4
+    # continuous, 1e-3 zoh; load_config picks it from the YAML's variant).
     simulator: SimulatorConfig = dataclasses.field(
         default_factory=_default_simulator
     )
@@ -196,7 +206,11 @@ def load_config(path=None, data=None, validate=True):
                 data = f.read()
         raw = _parse_yaml(data)
         _check_schema(raw, Config, "")
+        variant = raw.get("variant") if isinstance(raw, dict) else None
         defaults = Config(
+            simulator=_default_simulator(
+                variant if isinstance(variant, str) else "continuous"
+            ),
             choc=preset(_preset_name(raw, "choc", "default", PRESETS)),
             hardware=hardware_preset(
                 _preset_name(raw, "hardware", "none", HARDWARE_PRESETS)

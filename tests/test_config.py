@@ -349,3 +349,24 @@ def test_nu_rules_imply_a_nonempty_tau_a_band(chi1, chi2, f1, f2, band):
     lo, hi = tau_a_band(chi1, chi2, nu1, nu2, band)
     assert lo < 0.0 < hi
     assert math.isfinite(lo) and math.isfinite(hi)
+
+
+def test_default_integrator_accuracy_follows_the_variant():
+    from chop_drake.config import DEFAULT_ACCURACY
+
+    for variant, accuracy in DEFAULT_ACCURACY.items():
+        config = load_config(data=f"variant: {variant}")
+        assert config.simulator.accuracy == accuracy
+        assert config.simulator.integration_scheme == "runge_kutta3"
+        # A partial simulator block keeps the variant's accuracy...
+        partial = load_config(
+            data=f"variant: {variant}\nsimulator: {{max_step_size: 0.005}}"
+        )
+        assert partial.simulator.accuracy == accuracy
+        assert partial.simulator.max_step_size == 0.005
+        # ...and an explicit one wins.
+        explicit = load_config(
+            data=f"variant: {variant}\nsimulator: {{accuracy: 1.0e-6}}"
+        )
+        assert explicit.simulator.accuracy == 1.0e-6
+    assert DEFAULT_ACCURACY["continuous"] < DEFAULT_ACCURACY["zoh"]
