@@ -12,10 +12,15 @@ evaluation. Then:
   the plant, feedforward, critic, RAC and trajectory source, each in its own
   CreateDefaultContext with FixValue'd inputs (the state or the time is
   changed every call so no cache entry is reused);
-- scaling with duration (30/60/120/240 s) and with the logging period;
+- scaling with duration (30/60/120/240 s), with the logging period and with
+  the concurrent-learning stack size P = 0, 7, 14, 21 of the paper learner
+  (eq 39; frozen and recomputed points);
+- the default (spline) reference source: build time and its largest
+  deviation from the Python IK source;
 - accuracy of the default integrator against a tight run (runge_kutta5,
-  accuracy 1e-9): max |state difference| over the log and the change of the
-  per-window max joint errors;
+  accuracy 1e-9) of the 120 s paper scenario, continuous and zoh: max
+  |state difference| over the log and the change of the per-window max
+  joint errors;
 - peak RSS (resource.getrusage) and the machine (CPU model, cores, load).
 
 ``--quick`` runs short scenarios only (well under a minute). ``--out FILE``

@@ -48,6 +48,27 @@ class ChocStep:
     fex: np.ndarray  # F_psi(e_delta, e_psi) term of eq 10 (3), 0 for "pd"
 
 
+class PackedChocStep:
+    """A :class:`ChocStep` over the numba kernel's packed output vector:
+    the same fields, sliced on access (most are never read)."""
+
+    __slots__ = ("packed",)
+
+    def __init__(self, packed):
+        self.packed = packed
+
+    Z = property(lambda self: self.packed[0:6])
+    mu = property(lambda self: self.packed[6:12])
+    d_hat = property(lambda self: self.packed[12:15])
+    wdot = property(lambda self: self.packed[15:36])
+    psi_star_dot = property(lambda self: self.packed[36:39])
+    bellman = property(lambda self: self.packed[39:41])
+    H = property(lambda self: self.packed[41:50].reshape(3, 3))
+    Psi = property(lambda self: self.packed[50:71])
+    kappa = property(lambda self: float(self.packed[71]))
+    fex = property(lambda self: self.packed[72:75])
+
+
 class ChocLaw:
     """The CHOC law of a :class:`ChocConfig`, with its resolved constants.
 
@@ -827,13 +848,9 @@ class ChocLaw:
         args = (q, v, qr, qdr, w, ps)
         if not all(map(_is_f64, args)):
             args = tuple(map(_f64, args))
-        o = ev(*args, has_ps, learn is True or bool(learn), cst, flags, Zx,
+        return PackedChocStep(
+            ev(*args, has_ps, learn is True or bool(learn), cst, flags, Zx,
                AZx, kx0, cs, sp, sk)
-        return ChocStep(
-            Z=o[0:6], mu=o[6:12], d_hat=o[12:15], wdot=o[15:36],
-            psi_star_dot=o[36:39], bellman=o[39:41],
-            H=o[41:50].reshape(3, 3), Psi=o[50:71], kappa=float(o[71]),
-            fex=o[72:75],
         )
 
     def _numba_tau_a(self, q, v, qr, qdr, qddr, Z, tau_star, psi_star_dot):

@@ -63,7 +63,7 @@ class ChocCritic(LeafSystem):
             name="delta_ref_dot", size=3
         )
         w0 = np.asarray(initial_weights, dtype=float)
-        self.DeclareContinuousState(BasicVector(w0))
+        weights = self.DeclareContinuousState(BasicVector(w0))
         self._use_stack = c.learning == "paper" and c.stack == "recorded"
         if self._use_stack:
             self._stack_index = self.DeclareAbstractState(
@@ -92,10 +92,8 @@ class ChocCritic(LeafSystem):
             name="d_hat", size=3, calc=self.CalcDHat,
             prerequisites_of_calc=deps,
         )
-        self.DeclareVectorOutputPort(
-            name="weights", size=basis.NUM_WEIGHTS, calc=self.CalcWeights,
-            prerequisites_of_calc={self.xc_ticket()},
-        )
+        # The weights are the continuous state: Drake serves them in C++.
+        self.DeclareStateOutputPort("weights", weights)
         self.DeclareVectorOutputPort(
             name="bellman_error", size=2, calc=self.CalcBellman,
             prerequisites_of_calc=deps,
@@ -147,9 +145,6 @@ class ChocCritic(LeafSystem):
 
     def CalcDHat(self, context, output):
         output.SetFromVector(self.EvalStep(context).d_hat)
-
-    def CalcWeights(self, context, output):
-        output.SetFromVector(self.get_weights(context))
 
     def CalcBellman(self, context, output):
         output.SetFromVector(self.EvalStep(context).bellman)
