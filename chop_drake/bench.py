@@ -97,6 +97,26 @@ def peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def run_peak_rss_mb(yaml, duration):
+    """Peak RSS (MB) of one simulate() of ``yaml`` in a fresh Python
+    process (imports, diagram, run and log included)."""
+    import subprocess
+
+    code = (
+        "import resource\n"
+        "from chop_drake.bench import _config\n"
+        "from chop_drake.simulation import simulate\n"
+        f"r = simulate(_config({yaml!r}, {duration!r}))\n"
+        "assert r.status == 'ok', r.reason\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True,
+        check=True,
+    )
+    return int(out.stdout.split()[-1]) / 1024.0
+
+
 def _config(yaml, duration, extra=""):
     from chop_drake.config import load_config
 
@@ -489,7 +509,18 @@ def main(args):
                 f"{max(row['tight_rad']):.2e} rad)"
             )
     report["peak_rss_mb"] = peak_rss_mb()
-    print(f"\npeak RSS: {report['peak_rss_mb']:.0f} MB")
+    duration = 5.0 if quick else 120.0
+    report["paper_run_peak_rss_mb"] = {
+        variant: run_peak_rss_mb(PAPER + f"variant: {variant}\n", duration)
+        for variant in ("continuous", "zoh")
+    }
+    print(
+        f"\npeak RSS of one {duration:g} s paper-scenario run (fresh "
+        "process): " + ", ".join(
+            f"{k} {v:.0f} MB"
+            for k, v in report["paper_run_peak_rss_mb"].items()
+        ) + f"; of this benchmark process: {report['peak_rss_mb']:.0f} MB"
+    )
     if out_path:
         with open(out_path, "w") as f:
             json.dump(report, f, indent=2)

@@ -6,6 +6,7 @@ runs :func:`chop_drake.validation.validate_config`, so an impossible setting
 fails before anything is simulated, with a message naming the field.
 """
 
+import copy
 import dataclasses
 import math
 import typing
@@ -123,6 +124,18 @@ class PlantConfig:
 DEFAULT_ACCURACY = {"continuous": 1.0e-4, "zoh": 1.0e-3}
 
 
+def with_variant(config, variant):
+    """``config`` switched to ``variant``. The integrator accuracy moves to
+    the new variant's default (DEFAULT_ACCURACY) when it was the old one's;
+    an accuracy set on purpose is kept. (``dataclasses.replace`` alone
+    would keep the old variant's default.)"""
+    simulator = config.simulator
+    if simulator.accuracy == DEFAULT_ACCURACY.get(config.variant):
+        simulator = copy.copy(simulator)
+        simulator.accuracy = DEFAULT_ACCURACY.get(variant, 1.0e-4)
+    return dataclasses.replace(config, variant=variant, simulator=simulator)
+
+
 def _default_simulator(variant="continuous"):
     config = SimulatorConfig()
     config.integration_scheme = "runge_kutta3"
@@ -139,7 +152,9 @@ class Config:
     duration: float = 120.0
     # choc | rac.
     controller: str = "choc"
-    # continuous | zoh (controller sampled with period sample_period).
+    # continuous | zoh (controller sampled with period sample_period). To
+    # switch a loaded Config, use with_variant (it moves the integrator's
+    # default accuracy along).
     variant: str = "continuous"
     # Controller sample period (s) for variant zoh; the paper's T = 0.01 s.
     sample_period: float = 0.01

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chop_drake.config import load_config
+from chop_drake.config import load_config, with_variant
 from chop_drake.controllers import basis
 from chop_drake.controllers.choc_config import preset
 from chop_drake.hardware import hardware_preset
@@ -69,9 +69,9 @@ def scenario_configs(duration=None):
         base.plant, initial_state=list(q) + list(qd)
     )
     disturbance = dataclasses.replace(base.disturbance, kind="sine")
-    configs["choc_zoh"] = dataclasses.replace(base, variant="zoh")
+    configs["choc_zoh"] = with_variant(base, "zoh")
     configs["choc_stm32"] = dataclasses.replace(
-        base, variant="zoh", hardware=hardware_preset("stm32")
+        with_variant(base, "zoh"), hardware=hardware_preset("stm32")
     )
     # Definition 2 is about the disturbance alone: no load change (a model
     # error would count as "disturbance" the inequality does not see).

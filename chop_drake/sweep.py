@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 
-from chop_drake.config import load_config
+from chop_drake.config import load_config, with_variant
 from chop_drake.results import AtomicDir
 
 DEFAULT_PERIODS_MS = (1, 2, 5, 10, 20, 50)
@@ -31,7 +31,7 @@ def run_sweep(periods_ms=DEFAULT_PERIODS_MS, duration=None, config=None,
         base = dataclasses.replace(base, duration=duration)
     rows = []
     for ms in periods_ms:
-        config = dataclasses.replace(base, variant="zoh",
+        config = dataclasses.replace(with_variant(base, "zoh"),
                                      sample_period=ms / 1000.0)
         if not quiet:
             print(f"[sweep] T = {ms:g} ms", file=sys.stderr)

@@ -43,4 +43,6 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
         for row in acc["metric_windows"]:
             assert row["max_abs_diff_rad"] < bound, (variant, row)
     assert 0 < report["peak_rss_mb"] < 2000
+    for rss in report["paper_run_peak_rss_mb"].values():
+        assert 50 < rss < report["peak_rss_mb"] + 500
     assert "us/eval" in capsys.readouterr().out

@@ -370,3 +370,20 @@ def test_default_integrator_accuracy_follows_the_variant():
         )
         assert explicit.simulator.accuracy == 1.0e-6
     assert DEFAULT_ACCURACY["continuous"] < DEFAULT_ACCURACY["zoh"]
+
+
+def test_with_variant_moves_the_default_accuracy_only():
+    from chop_drake.config import DEFAULT_ACCURACY, with_variant
+
+    zoh = with_variant(load_config(data=""), "zoh")
+    assert zoh.variant == "zoh"
+    assert zoh.simulator.accuracy == DEFAULT_ACCURACY["zoh"]
+    back = with_variant(zoh, "continuous")
+    assert back.simulator.accuracy == DEFAULT_ACCURACY["continuous"]
+    chosen = with_variant(load_config(data="simulator: {accuracy: 2.0e-5}"),
+                          "zoh")
+    assert chosen.simulator.accuracy == 2.0e-5
+    # The original is left as it was.
+    base = load_config(data="")
+    with_variant(base, "zoh")
+    assert base.simulator.accuracy == DEFAULT_ACCURACY["continuous"]

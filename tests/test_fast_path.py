@@ -235,10 +235,12 @@ def _closed_loop(variant, fast, duration=2.0, kernel="python"):
     from chop_drake.diagram import build_diagram
     from chop_drake.simulation import simulate
 
+    # The Python IK source on both sides (its fast float path against its
+    # numpy one); the spline source is compared with it separately below.
     config = load_config(data=(
         f"duration: {duration}\nvariant: {variant}\n"
         "plant: {coulomb_epsilon: 0.01}\nparameter_change: {time: 1.0}\n"
-        "windows: [[0.0, 1.0], [1.0, 2.0]]"
+        "trajectory: {source: ik}\nwindows: [[0.0, 1.0], [1.0, 2.0]]"
     ))
     handles = build_diagram(config)
     if fast:
