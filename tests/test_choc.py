@@ -276,3 +276,42 @@ def test_short_closed_loop_converges(variant):
     assert m["tau_min"] >= config.chi1 and m["tau_max"] <= config.chi2
     assert m["tau_star_min"] >= config.choc.nu1 - 1e-12
     assert m["tau_star_max"] <= config.choc.nu2 + 1e-12
+
+
+def test_concurrent_learning_stack_offer():
+    from chop_drake.controllers.critic import _Stack
+
+    rng = np.random.default_rng(3)
+    rows = rng.normal(size=(4, basis.NUM_WEIGHTS))
+    empty = _Stack()
+    # P = 0: nothing is ever recorded.
+    assert len(empty.offer(rows[0], 1.0, "s0", 0)) == 0
+    one = empty.offer(rows[0], 1.0, "s0", 2)
+    assert len(one) == 1 and one.states == ["s0"]
+    # A row parallel to one already held adds no rank: refused.
+    assert one.offer(3.0 * rows[0], 2.0, "s1", 2) is one
+    two = one.offer(rows[1], 2.0, "s1", 2)
+    assert len(two) == 2 and two.kappa.tolist() == [1.0, 2.0]
+    # Full: a row is swapped in only if it raises the smallest singular
+    # value of the (normalized) stack.
+    full = two.offer(rows[2], 3.0, "s2", 2)
+    assert len(full) == 2
+    if full is not two:
+        assert _Stack._smin(full.Psi) > _Stack._smin(two.Psi)
+        assert "s2" in full.states
+    nearly_dependent = two.offer(rows[0] + 1e-9 * rows[3], 4.0, "s3", 2)
+    assert nearly_dependent is two
+    assert len(two) == 2  # offer never mutates
+
+
+@pytest.mark.parametrize("size", [0, 3])
+def test_paper_learner_runs_with_stack_size(size):
+    from chop_drake.simulation import simulate
+
+    config = load_config(data=(
+        "duration: 0.5\nchoc: {preset: paper, stack_size: %d, "
+        "record_period: 0.05}\nparameter_change: null\n"
+        "windows: [[0.0, 0.5]]" % size
+    ))
+    result = simulate(config)
+    assert result.status == "ok", result.reason

@@ -191,7 +191,7 @@ class _Stack:
 
     def offer(self, Psi, kappa, state, size):
         """A new stack with (Psi, kappa) added or swapped in, if useful."""
-        if np.linalg.norm(Psi) < 1e-12:
+        if size <= 0 or np.linalg.norm(Psi) < 1e-12:
             return self
         if len(self) < size:
             cand = np.vstack([self.Psi, Psi])
