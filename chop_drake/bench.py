@@ -99,16 +99,18 @@ def peak_rss_mb():
 
 def run_peak_rss_mb(yaml, duration):
     """Peak RSS (MB) of one simulate() of ``yaml`` in a fresh Python
-    process (imports, diagram, run and log included)."""
+    process (imports, diagram, run and log included): its VmHWM, which
+    (unlike getrusage's ru_maxrss) does not inherit the parent's peak
+    across fork and exec."""
     import subprocess
 
     code = (
-        "import resource\n"
         "from chop_drake.bench import _config\n"
         "from chop_drake.simulation import simulate\n"
         f"r = simulate(_config({yaml!r}, {duration!r}))\n"
         "assert r.status == 'ok', r.reason\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "print([line.split()[1] for line in open('/proc/self/status')\n"
+        "       if line.startswith('VmHWM:')][0])\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True,

@@ -170,32 +170,47 @@ class DiscreteChoc(LeafSystem):
     def _step64(self, xd, x, qr, qdr, qddr):
         # :meth:`step` for plain float64 arrays: the same arithmetic
         # without the dtype casts and copies.
+        out = xd.astype(np.float64)  # a copy
+        parts = self._parts64(xd[_W], xd[_PSI], xd[32:38], x, qr, qdr,
+                              qddr)
+        for sl, value in zip(_GROUPS, parts, strict=True):
+            out[sl] = value
+        return out
+
+    def _parts64(self, w, ps, pending, x, qr, qdr, qddr):
+        """The next value of each discrete-state group (_GROUPS order)."""
         law = self._law
         q, v = x[:3], x[3:]
-        s = law.evaluate(q, v, qr, qdr, xd[_W], ps=xd[_PSI])
+        s = law.evaluate(q, v, qr, qdr, w, ps=ps)
         tau_star = s.mu[3:]
         tau_a = law.tau_a(q, v, qr, qdr, qddr, s.Z, tau_star,
                           s.psi_star_dot)
-        out = xd.astype(np.float64)  # a copy
-        out[_W] = xd[_W] + self._period * s.wdot
-        out[_PSI] = s.mu[:3]
-        out[_BELLMAN] = s.bellman
+        w_next = w + self._period * s.wdot
         if self._delay:
-            out[_TAU_A], out[_TAU_STAR] = xd[_PEND_A], xd[_PEND_STAR]
-            out[_PEND_A], out[_PEND_STAR] = tau_a, tau_star
-        else:
-            out[_TAU_A], out[_TAU_STAR] = tau_a, tau_star
-        return out
+            return (w_next, s.mu[:3], pending[:3], pending[3:], s.bellman,
+                    np.concatenate([tau_a, tau_star]))
+        return w_next, s.mu[:3], tau_a, tau_star, s.bellman, pending
 
     def Sample(self, context, discrete_state):
-        out = self.step(
-            self.get_packed_state(context), self._state.Eval(context),
-            self._ref.Eval(context), self._ref_dot.Eval(context),
-            self._ref_ddot.Eval(context),
-        )
-        groups = self._groups if self._delay else self._groups[:-1]
-        for g, sl in zip(groups, _GROUPS, strict=False):
-            discrete_state.get_mutable_vector(g).SetFromVector(out[sl])
+        x = self._state.Eval(context)
+        refs = (self._ref.Eval(context), self._ref_dot.Eval(context),
+                self._ref_ddot.Eval(context))
+        g = self._groups
+        if self._law.dtype == np.float64:
+            # Only the groups the step reads, and only those it changes.
+            # (Copies: the kernels' compiled signature takes writable
+            # arrays, and value() views are read-only.)
+            parts = self._parts64(
+                context.get_discrete_state(g[0]).CopyToVector(),
+                context.get_discrete_state(g[1]).CopyToVector(),
+                context.get_discrete_state(g[5]).CopyToVector(), x, *refs,
+            )
+        else:
+            out = self.step(self.get_packed_state(context), x, *refs)
+            parts = [out[sl] for sl in _GROUPS]
+        n = len(g) if self._delay else len(g) - 1
+        for i in range(n):
+            discrete_state.get_mutable_vector(g[i]).SetFromVector(parts[i])
 
 
 def add_discrete_choc(builder, config, state_port, traj_source):
