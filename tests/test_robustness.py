@@ -85,10 +85,12 @@ def test_non_finite_dynamics_with_error_control_stops(monkeypatch, variant):
     _log_kept_to(result)
 
 
-def test_weight_norm_above_max_stops_at_t0():
+@pytest.mark.parametrize("variant", ["continuous", "zoh"])
+def test_weight_norm_above_max_stops_at_t0(variant):
     config = _config(
         "duration: 2.0\nmax_weight_norm: 1.0e-3\ninitial_weights: riccati\n"
-        "parameter_change: null\nwindows: [[0.0, 2.0]]\n" + FAST
+        f"parameter_change: null\nwindows: [[0.0, 2.0]]\nvariant: {variant}\n"
+        + FAST
     )
     result = simulate(config)
     assert result.status == "diverged"
@@ -358,3 +360,23 @@ def test_soak_200s():
     # After the start transient, every segment tracks within 5 mrad.
     for seg in summary["segments"]:
         assert seg["max_abs_joint_error_settled_rad"] < 5e-3, seg
+
+
+def test_weight_norm_growing_past_max_stops_zoh():
+    # The zoh weights are checked once per sample: learning from zero
+    # crosses half the Riccati weights' norm after t = 0, and the run stops
+    # at the first step after that sample.
+    from chop_drake.controllers.choc import make_law
+
+    probe = _config("variant: zoh\nparameter_change: null\n" + FAST)
+    w0 = float(np.linalg.norm(make_law(probe).initial_weights("riccati")))
+    config = _config(
+        f"duration: 2.0\nvariant: zoh\nmax_weight_norm: {0.5 * w0!r}\n"
+        "initial_weights: zero\nparameter_change: null\n"
+        "windows: [[0.0, 2.0]]\n" + FAST
+    )
+    result = simulate(config)
+    assert result.status == "diverged", result.reason
+    assert "max_weight_norm" in result.reason
+    assert 0.0 < result.t_stop < 2.0
+    _log_kept_to(result)
