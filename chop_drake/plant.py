@@ -202,7 +202,7 @@ def ScorbotPlant_(T):
                 tau = tau - self._tau_d.Eval(context)
             p_array, p_list = self._params_entry.Eval(context)
             if self._rates is not None:
-                derivatives.get_mutable_vector().SetFromVector(
+                derivatives.SetFromVector(
                     self._rates(x, tau, p_array, self._coulomb_epsilon)
                 )
                 return
@@ -210,7 +210,7 @@ def ScorbotPlant_(T):
             vdot = model.forward_dynamics_float(
                 x[:3], x[3:], tau.tolist(), p_list, self._coulomb_epsilon
             )
-            derivatives.get_mutable_vector().SetFromVector(x[3:] + vdot)
+            derivatives.SetFromVector(x[3:] + vdot)
 
         @property
         def params(self):

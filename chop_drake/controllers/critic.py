@@ -156,7 +156,7 @@ class ChocCritic(LeafSystem):
         output.SetFromVector(self.EvalStep(context).psi_star_dot)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(
+        derivatives.SetFromVector(
             self.EvalStep(context).wdot
         )
 

@@ -145,7 +145,7 @@ class RacController(LeafSystem):
         )
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetFromVector(
+        derivatives.SetFromVector(
             self.weight_rate(*self.features(context)).ravel()
         )
 
