@@ -48,6 +48,11 @@ class DiscreteChoc(LeafSystem):
     """Sampled CHOC: critic weights, psi*, and the held torques as discrete
     state, updated every ``sample_period`` seconds.
 
+    Each output is one discrete-state group, served by a state output port
+    (no Python callback); :meth:`get_packed_state` gives them, and the
+    pending torques of the one-sample delay, as the one vector that
+    :meth:`step` maps.
+
     .. pydrake_system::
 
         name: DiscreteChoc
