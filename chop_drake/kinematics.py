@@ -325,15 +325,6 @@ def joint_reference_batch(
         ], axis=1)
 
     qd = solve(Pdot)
-    w1, w2, w3 = qd.T
-    reach_dot = -l3 * s3 * w3 - l2 * s2 * w2
-    jd = np.stack([  # J_dot(q, qd) qd, as jacobian_dot.
-        (-reach_dot * s1 - reach * c1 * w1) * w1
-        - l2 * (c2 * c1 * w2 - s2 * s1 * w1) * w2
-        - l3 * (c3 * c1 * w3 - s3 * s1 * w1) * w3,
-        (reach_dot * c1 - reach * s1 * w1) * w1
-        - l2 * (c2 * s1 * w2 + s2 * c1 * w1) * w2
-        - l3 * (c3 * s1 * w3 + s3 * c1 * w1) * w3,
-        -l2 * s2 * w2 * w2 - l3 * s3 * w3 * w3,
-    ], axis=1)
+    # J_dot(q, qd) qd: jacobian_dot is elementwise, so it takes columns.
+    jd = np.einsum("ijn,jn->ni", jacobian_dot(q.T, qd.T, p), qd.T)
     return q, qd, solve(Pddot - jd)

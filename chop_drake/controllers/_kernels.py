@@ -153,6 +153,28 @@ def _weights_to_matrix(w, P):
 
 
 @_jit
+def _value_gradient(P, z, out):
+    """out = V_Z = 2 P z at one point (6)."""
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += P[i, j] * z[j]
+        out[i] = 2.0 * s
+
+
+@_jit
+def _policy_input(VZ, k4b, G00, G11, G12, G21, G22, out):
+    """out = G_dpsi^T V_Z (6): the tanh arguments of eq 35 before the gain,
+    with G = diag(cb) H^-1 through its entries G00, G11, G12, G21, G22."""
+    out[0] = VZ[0] - k4b[0] * VZ[3]
+    out[1] = VZ[1] - k4b[1] * VZ[4]
+    out[2] = VZ[2] - k4b[2] * VZ[5]
+    out[3] = VZ[3] * G00
+    out[4] = VZ[4] * G11 + VZ[5] * G21
+    out[5] = VZ[4] * G12 + VZ[5] * G22
+
+
+@_jit
 def _psi_star(e, ed, P, ps, has_ps, cst):
     """ChocLaw._fast_psi_star (same iteration and stopping rule)."""
     K2, kc, k4b, gi, mf = (
@@ -166,11 +188,7 @@ def _psi_star(e, ed, P, ps, has_ps, cst):
         Z0[i] = e[i]
         Z0[3 + i] = (ed[i] + K2[i] * e[i]) * kc[i]
     VZ = np.empty(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += P[i, j] * Z0[j]
-        VZ[i] = 2.0 * s
+    _value_gradient(P, Z0, VZ)
     a00 = cst[C_A0]
     a0 = (VZ[0] - k4b[0] * VZ[3]) * gi[0] + a00
     a1 = (VZ[1] - k4b[1] * VZ[4]) * gi[1] + a00
@@ -293,17 +311,8 @@ def _learn_gn(w, P, G00, G11, G12, G21, G22, cst, flags, Zx, AZx, kx0,
     kk = 0.0
     for x in range(nx):
         z = Zx[x]
-        for i in range(6):
-            s = 0.0
-            for j in range(6):
-                s += P[i, j] * z[j]
-            VZ[i] = 2.0 * s
-        u[0] = VZ[0] - k4b[0] * VZ[3]
-        u[1] = VZ[1] - k4b[1] * VZ[4]
-        u[2] = VZ[2] - k4b[2] * VZ[5]
-        u[3] = VZ[3] * G00
-        u[4] = VZ[4] * G11 + VZ[5] * G21
-        u[5] = VZ[4] * G12 + VZ[5] * G22
+        _value_gradient(P, z, VZ)
+        _policy_input(VZ, k4b, G00, G11, G12, G21, G22, u)
         for k in range(6):
             delta = u[k] * gi[k]
             arg[k] = delta + a0
@@ -386,17 +395,9 @@ def evaluate(q, v, qr, qdr, w, ps, has_ps, learn, cst, flags, Zx, AZx, kx0,
         Z[i] = e[i]
         Z[3 + i] = (ed[i] + K2[i] * e[i] - psl[i]) / (1.0 + K1[i])
     ep = Z[3:]
-    VZ = np.empty(6)
-    for i in range(6):
-        s = 0.0
-        for j in range(6):
-            s += P[i, j] * Z[j]
-        VZ[i] = 2.0 * s
-    u = np.array([
-        VZ[0] - k4b[0] * VZ[3], VZ[1] - k4b[1] * VZ[4],
-        VZ[2] - k4b[2] * VZ[5], VZ[3] * G00,
-        VZ[4] * G11 + VZ[5] * G21, VZ[4] * G12 + VZ[5] * G22,
-    ])
+    VZ, u = np.empty(6), np.empty(6)
+    _value_gradient(P, Z, VZ)
+    _policy_input(VZ, k4b, G00, G11, G12, G21, G22, u)
     a0, vs, vr, T = cst[C_A0], cst[C_VS], cst[C_VR], cst[C_T]
     arg, th = np.empty(6), np.empty(6)
     for k in range(6):
