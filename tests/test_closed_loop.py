@@ -61,15 +61,16 @@ def _signals(handles, context):
 
 
 @pytest.mark.parametrize("data, dv", [
-    ("", 0.5), ("variant: zoh\n", -2.0), (P2, 0.5),
+    ("", -2.0), ("variant: zoh\n", -2.0), (P2, 0.5),
     (P2 + "variant: zoh\n", 0.5), ("robot: {name: puma560}\n", 0.5),
 ])
 def test_the_choc_slot_is_wired_as_fig1(data, dv):
     """tau into the plant = clip(tau_cmd, chi1, chi2), tau_cmd =
     clip(tau_a, Remark 3 band) + tau* (eq 9), 0.5 rad and dv rad/s off the
-    reference's start (the clips act), after the zoh's first sample. (The
-    Scorbot's zoh default, the sampled design's softer loop, keeps tau_a
-    inside its band at +0.5 rad/s: -2 rad/s there.)"""
+    reference's start (the clips act), after the zoh's first sample. (On
+    the Scorbot, without d/dt psi* in psi_ref_dot and with the zoh's
+    softer sampled design, tau_a stays inside its band at +0.5 rad/s: -2
+    rad/s there.)"""
     config = load_config(data=data + "duration: 1.0")
     handles = build_diagram(config)
     n = handles.n

@@ -226,7 +226,7 @@ def test_c_step_agrees_with_the_python_step_sample_by_sample(data,
     assert diff["tau_a"] <= 1.5e-3 * scale["tau_a"]
     assert diff["tau"] <= 1.5e-3 * scale["tau_a"]
     assert cmp["one_step_weight_update_max_rel"] <= 1e-4
-    assert scale["tau_a"] > 1.0 and scale["psi_star"] > 0.1  # it learns
+    assert scale["tau_a"] > 0.3 and scale["psi_star"] > 0.1  # it learns
     log = (build_dir / next(p.name for p in build_dir.glob("host-*")
                             if (p / "libchopstep.so") == host.lib_path
                             .resolve()) / "compiler-output.txt")
@@ -255,14 +255,17 @@ def _metrics(data, implementation):
                      for w in result.metrics["windows"]])
 
 
-@pytest.mark.parametrize("design, atol", [("hold", 0.0),
-                                           ("damping", 5e-7)])
+@pytest.mark.parametrize("design, rtol, atol", [("hold", 3e-2, 0.0),
+                                                 ("damping", 5e-4, 5e-7)])
 def test_software_in_the_loop_agrees_with_python(build_dir, monkeypatch,
-                                                 design, atol):
+                                                 design, rtol, atol):
     """The C step as the diagram's zoh controller (ctypes) on the paper
     scenario (120 s from zero weights; the windows from 10 s on), float32
-    without the stm32 sensing: each window's largest joint error agrees to
-    5e-4 (4.4e-5 measured with the hold design). The sampled design
+    without the stm32 sensing: each window's largest joint error agrees.
+    The hold design (the continuous design under the hold) rides its
+    saturation band, so round-off moves its maxima: 1.6 % measured on
+    60-70 s (4.34e-4 vs 4.41e-4 rad) since psi_star_dot is off by default
+    (a relative 4.4e-5 with it on), hence rtol 3 %. The sampled design
     (damping, the default) tracks to 1.5e-6 rad over 10-60 s, 10-25
     float32 ulps of the joint angles, where the two runs' round-off moves
     the maximum by 2.2e-7 rad (measured): atol 5e-7 there. The first seconds
@@ -274,7 +277,7 @@ def test_software_in_the_loop_agrees_with_python(build_dir, monkeypatch,
             f"choc: {{sampled_design: {design}}}\n")
     py, c = _metrics(data, "python"), _metrics(data, "c")
     print(py, c)
-    np.testing.assert_allclose(c.max(axis=1), py.max(axis=1), rtol=5e-4,
+    np.testing.assert_allclose(c.max(axis=1), py.max(axis=1), rtol=rtol,
                                atol=atol)
 
 

@@ -21,12 +21,13 @@ def _run(variant):
 
 @pytest.fixture(scope="module")
 def without_psi_star_dot():
-    return _run("no d/dt psi*")
+    return _run("default")
 
 
 def test_entering_disturbance_is_tau_d_without_psi_star_dot(
         without_psi_star_dot):
-    """Without d/dt psi* in psi_ref_dot the feedforward leaves eq 12 exact:
+    """Without d/dt psi* in psi_ref_dot (the default) the feedforward leaves
+    eq 12 exact:
     the disturbance recovered from Z_dot - A Z - B mu is the plant's tau_d
     to 5 % rms at 0.5 Hz (what eq 12 leaves out of the loop's dynamics
     leads tau_d by about 6 ms: 2 % at 0.5 Hz, 8 % at 2 Hz), and the
@@ -45,7 +46,7 @@ def test_entering_disturbance_is_tau_d_without_psi_star_dot(
 def test_psi_star_dot_amplifies_the_entering_disturbance():
     """With d/dt psi* from the disturbance-free Z_dot, dpsi*/dZ D d stays
     in the loop: the disturbance entering eq 12 is larger than tau_d."""
-    log, law, model = _run("default")
+    log, law, model = _run("with d/dt psi*")
     d, _ = entering_disturbance(log, law, model)
     m = log["t"] > 0.01
     ratio = np.sqrt((d[m] ** 2).sum() / (log["tau_d"][m] ** 2).sum())

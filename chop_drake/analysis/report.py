@@ -186,10 +186,12 @@ int (Z^T Theta Z + F(mu)) dt / int d^T d dt = **{_fmt(l2)}** against
 rho^2 = {_fmt(gains['rho_squared'])} (rho = {_fmt(gains['rho'])},
 gamma* = {_fmt(gains['gamma_star'])}). The claim (19) **{holds}** for this
 disturbance. The game behind rho is the linearized error system (12) at
-delta_ref(0); the implemented loop differs from it in at least one way that
-lets tau_d through: psi_star_dot, inside psi_ref_dot, is computed from the
-disturbance-free Z_dot, so tau_d also enters through psi_ref_dot, a path the
-game's D matrix does not contain.
+delta_ref(0). With `choc.psi_star_dot: true` (the derivation's reading and
+the paper preset's) d/dt psi* inside psi_ref_dot is computed from the
+disturbance-free Z_dot, so tau_d also enters through psi_ref_dot, a path
+the game's D matrix does not contain: `chop-drake hinf` measures the
+disturbance that eq 12 then receives (1.6-2.0 x tau_d) and the claim holds
+against it but not against tau_d. The default leaves d/dt psi* out.
 
 ## Why the printed algorithm behaves as it does
 

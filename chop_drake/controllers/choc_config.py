@@ -96,8 +96,15 @@ class ChocConfig:
     # prints | "ddot_ref": psi_ref_dot ~ delta_ref_ddot.
     psi_ref_dot: str = "nominal"
     # Include d/dt psi* (chain rule through Z and the weights) in
-    # psi_ref_dot.
-    psi_star_dot: bool = True
+    # psi_ref_dot, as the backstepping derivation does (the paper preset).
+    # Off by default: computed from the disturbance-free Z_dot (d is not
+    # measured) it feeds dpsi*/dZ D d back, 1.6-2.0 x tau_d enters eq 12,
+    # and Definition 2's gain against tau_d is 325-340 whatever rho
+    # (chop-drake hinf); without it the gain is 78.9 / 119 / 132 against
+    # rho^2 = 80.7 / 267 / 1067, and the tracking after the 60 s change is
+    # better (continuous 3.3e-4 against 5.6e-4 rad, zoh 7.4e-4 against
+    # 8.8e-4).
+    psi_star_dot: bool = False
     # Learning law: "paper" (eq 39, normalized gradient with the
     # concurrent-learning stack) | "gauss_newton" (eq 39's residual,
     # minimised by a Gauss-Newton step over extrapolation states) | "off".
@@ -174,6 +181,7 @@ def preset(name):
             input_matrix="paper",
             alpha=100.0,
             psi_ref_dot="exact",
+            psi_star_dot=True,
             learning="paper",
             stack_points="frozen",
             sampled_design="hold",

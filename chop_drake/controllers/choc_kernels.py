@@ -316,11 +316,11 @@ def evaluate(q, v, qr, qdr, w, ps0, has_ps, learn, H, Gc, fex, cst, flags,
             gd += G[i, j] * out[o_d + j]
         bot = (cst[C_A21 * n + i] * e[i] + cst[C_A22 * n + i] * ep
                - cst[C_K4B * n + i] * ps[i] + gm + fex[i])
-        Zd[i] = top
         Zn[i] = top
         Zn[n + i] = bot
+        Zd[i] = Zn[i]
         if flags[F_COUPLED] != 0:
-            Zd[n + i] = bot - gd
+            Zd[n + i] = Zn[n + i] - gd
         else:  # As printed: F_bar_psi with the measured e_delta_dot.
             Zd[n + i] = (-(1.0 + cst[C_K3 * n + i]) * e[i]
                          - cst[C_K4 * n + i] * ed[i] + fex[i] + gm - gd)

@@ -41,8 +41,8 @@ ABLATIONS = {
                           {"psi_ref_dot": "exact"}, {}),
     "psi_ref_dot_ddot_ref": ("psi_ref_dot ~ delta_ref_ddot",
                              {"psi_ref_dot": "ddot_ref"}, {}),
-    "psi_star_dot": ("d/dt psi* left out of psi_ref_dot",
-                     {"psi_star_dot": False}, {}),
+    "psi_star_dot": ("d/dt psi* in psi_ref_dot (the derivation's)",
+                     {"psi_star_dot": True}, {}),
     "riccati_start": ("critic started from the Riccati weights",
                       {}, {"initial_weights": "riccati"}),
     "critic_pose_current": ("critic extrapolates at H(delta(t)) (weights "

@@ -38,11 +38,13 @@ BASE = (
 # name -> extra YAML (rho as a multiple of gamma* is filled in later).
 VARIANTS = {
     "default": "",
-    "no d/dt psi*": "choc: {psi_star_dot: false}\n",
+    "with d/dt psi*": "choc: {psi_star_dot: true}\n",
     "critic pose current": "choc: {critic_pose: current}\n",
     "learning off": "choc: {learning: \"off\"}\n",
     "adaptive": "adaptation: {kind: concurrent_learning}\n",
 }
+# Run at every rho and frequency; the other readings at 0.5 Hz, 2 gamma*.
+GRID_VARIANTS = ("default", "with d/dt psi*")
 RHO_MULTIPLES = (1.1, 2.0, 4.0)
 # Z_dot by differences of the logged Z: 0.5 ms keeps their error (the
 # e_delta rows' residual) near 1e-8.
@@ -72,8 +74,8 @@ def run_hinf(duration=30.0, variants=None, frequencies=FREQUENCIES_HZ,
     for name in variants or VARIANTS:
         for f in frequencies:
             for k in multiples:
-                if name != "default" and (f, k) != (0.5, 2.0):
-                    continue  # the readings at the paper-like point only
+                if name not in GRID_VARIANTS and (f, k) != (0.5, 2.0):
+                    continue  # the other readings at one point only
                 config = hinf_config(name, f, k, duration)
                 model = make_model(config.robot)
                 law = make_law(config, model)
