@@ -166,3 +166,36 @@ def write_learning_curves(curves, path, change_time=None):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def write_parameter_figure(runs, path, schedule=()):
+    """The estimate theta_hat of each parameter over its start (the
+    nominal model) against the true load factor through the change.
+
+    Args:
+        runs: {label: log} of adaptive runs (logs with t, theta_hat).
+        schedule: [(time, factor)] the plant's load changes.
+    """
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 3.2 * len(runs)),
+                             sharex=True, squeeze=False)
+    for ax, (name, log) in zip(axes[:, 0], runs.items(), strict=True):
+        t, th = log["t"], log["theta_hat"]
+        nominal = th[0]
+        keep = np.abs(nominal) > 1e-12
+        ratio = th[:, keep] / nominal[keep]
+        for i, k in enumerate(np.flatnonzero(keep)):
+            ax.plot(t, ratio[:, i], lw=0.8, label=f"theta_{k + 1}")
+        truth = np.ones_like(t)
+        for s, f in schedule:
+            truth[t >= s] = f
+        ax.plot(t, truth, "k--", lw=1.5, label="true factor")
+        for s, _ in schedule:
+            _mark_change(ax, s)
+        ax.set_ylabel("theta_hat / theta_nominal")
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=6, ncol=5, loc="upper left")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

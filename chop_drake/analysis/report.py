@@ -3,6 +3,11 @@ measured values of each controller. Every number is read from the runs'
 metrics; nothing is typed in."""
 
 
+CLAIM_RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_adaptive")
+VARIANT_RUNS = ("choc", "choc_adaptive", "choc_zoh", "choc_zoh_adaptive",
+                "choc_zoh_hold", "choc_stm32", "rac", "rac_zoh")
+
+
 def _fmt(x):
     if x is None:
         return "n/a"
@@ -68,6 +73,21 @@ def _ranking(metrics, labels):
     return "\n".join(lines)
 
 
+def _parameter_table(metrics, labels):
+    lines = ["| run | parameter error at the end of each segment | "
+             "stack's smallest singular value |", "|---|---|---|"]
+    for n in ("choc_adaptive", "choc_zoh_adaptive"):
+        m = metrics.get(n, {})
+        if "parameter_segments" not in m:
+            continue
+        segs = "; ".join(
+            f"{s['t0']:g}-{s['t1']:g} s (x{s['load_factor']:g}): "
+            f"{_fmt(s['parameter_error'])}" for s in m["parameter_segments"])
+        lines.append(f"| {labels[n]} | {segs} | "
+                     f"{_fmt(m.get('stack_sigma_min'))} |")
+    return "\n".join(lines)
+
+
 def write_report(path, metrics, labels, gains, figures, picture, configs):
     """Writes report.md (see the module docstring)."""
     p = metrics["choc_paper"]
@@ -94,7 +114,7 @@ delta(0) = {base.plant.initial_state[:len(base.chi1)]}, {base.duration:g} s,
 Joint errors are the maximum over joints of max |delta - delta_ref| in the
 window; workspace errors use the first window.
 
-{_claims_table(metrics, labels, ('choc', 'choc_paper', 'rac', 'choc_riccati'))}
+{_claims_table(metrics, labels, CLAIM_RUNS)}
 
 Run status: """ + ", ".join(
         f"{labels[n]}: {m['status']} (t_stop {m['t_stop']:.1f} s, wall "
@@ -146,8 +166,7 @@ step with the learner). Figures of this comparison are in `variants/`.
         + f" | {_fmt(metrics[n].get('sampled_design', {}).get('theta_scale'))}"
         + f" | {_fmt(_cost(metrics[n], 'flops_per_step'))}"
         + f" | {_fmt(_cost(metrics[n], 'cortex_m4f_estimate_us'))} |"
-        for n in ("choc", "choc_zoh", "choc_zoh_hold", "choc_stm32", "rac",
-                  "rac_zoh") if n in metrics
+        for n in VARIANT_RUNS if n in metrics
     ) + """
 
 The sampled design (`choc.sampled_design: damping`, README "The sampled
@@ -165,18 +184,22 @@ it), in the Theta-balanced coordinates where the 21 weights are
 commensurate; see learning_curves.png for the Bellman error, the weight
 norm and the distance to the Riccati weights.
 
-The default learner extrapolates the Bellman error with the nominal model
-at a fixed pose, so the weights do not react to the load change at all
-(re-settling time 0): the accuracy after the change comes from the loop's
-stiffness, not from re-learning.
+Without adaptation the learner extrapolates the Bellman error with the
+nominal model at a fixed pose, so the weights do not react to the load
+change at all (re-settling time 0): the accuracy after the change comes
+from the loop's stiffness, not from re-learning. With the estimator
+(`adaptation: {kind: concurrent_learning}`) the extrapolation uses the
+current estimate theta_hat, and the weights move with it after the change;
+fig14_parameters.png shows theta_hat against the true load factor.
 
 | run | settled by (s) | re-settled after the change by (s) |
 |---|---|---|
 """ + "\n".join(
         f"| {labels[n]} | {_fmt(metrics[n].get('weights_settle_time_s'))} | "
         f"{_fmt(metrics[n].get('weights_resettle_time_s'))} |"
-        for n in ("choc", "choc_riccati", "choc_paper")
-    ) + f"""
+        for n in ("choc", "choc_riccati", "choc_paper", "choc_adaptive",
+                  "choc_zoh_adaptive") if n in metrics
+    ) + "\n\n" + _parameter_table(metrics, labels) + f"""
 
 ## The H-infinity claim (Definition 2)
 

@@ -27,15 +27,18 @@ from chop_drake.diagram import make_law
 from chop_drake.systems.arms.registry import make_model
 from chop_drake.systems.reference import reference_start
 
-RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_l2", "choc_zoh",
-        "choc_zoh_hold", "choc_stm32", "rac_zoh")
+RUNS = ("choc", "choc_paper", "rac", "choc_riccati", "choc_adaptive",
+        "choc_l2", "choc_zoh", "choc_zoh_adaptive", "choc_zoh_hold",
+        "choc_stm32", "rac_zoh")
 LABELS = {
     "choc": "CHOC (default, zero start)",
     "choc_paper": "CHOC (paper preset, as printed)",
     "rac": "RAC (baseline)",
     "choc_riccati": "CHOC (default, Riccati start)",
+    "choc_adaptive": "CHOC + concurrent-learning estimator, zero start",
     "choc_l2": "CHOC (default, sine disturbance, start on reference)",
     "choc_zoh": "CHOC (default, zoh 10 ms)",
+    "choc_zoh_adaptive": "CHOC + estimator (zoh 10 ms)",
     "choc_zoh_hold": "CHOC (zoh 10 ms, the continuous design under the hold)",
     "choc_stm32": "CHOC (default, zoh 10 ms + stm32 hardware preset)",
     "rac_zoh": "RAC (zoh 10 ms)",
@@ -56,6 +59,12 @@ RUN_YAML = {
         "use_error_control: false, max_step_size: 0.001}"
     ),
     "choc_riccati": "initial_weights: riccati",
+    "choc_adaptive": (
+        "adaptation: {kind: concurrent_learning}\ninitial_weights: zero"
+    ),
+    "choc_zoh_adaptive": (
+        "variant: zoh\nadaptation: {kind: concurrent_learning}"
+    ),
     "choc_zoh": "variant: zoh",
     "choc_zoh_hold": "variant: zoh\nchoc: {sampled_design: hold}",
     "choc_stm32": "variant: zoh\nhardware: {preset: stm32}",
@@ -131,9 +140,13 @@ def write_diagram_picture(config, out):
 
 def reproduce(out, force=False, duration=None, quiet=False):
     """Runs everything; returns the CLI exit code (0 when all runs ok)."""
-    from chop_drake.analysis.figures import write_figures, write_learning_curves
+    from chop_drake.analysis.figures import (
+        write_figures,
+        write_learning_curves,
+        write_parameter_figure,
+    )
     from chop_drake.analysis.report import write_report
-    from chop_drake.simulation import simulate
+    from chop_drake.simulation import load_schedule, simulate
 
     configs = scenario_configs(duration)
     results, metrics = {}, {}
@@ -175,6 +188,11 @@ def reproduce(out, force=False, duration=None, quiet=False):
         }
         write_learning_curves(curves, Path(tmp) / "learning_curves.png",
                               change_time)
+        write_parameter_figure(
+            {LABELS[n]: results[n].log
+             for n in ("choc_adaptive", "choc_zoh_adaptive")},
+            Path(tmp) / "fig14_parameters.png", load_schedule(configs["choc"]))
+        figures.append("fig14_parameters.png")
         l2_law = _law(configs["choc_l2"])
         gains = {
             "l2_gain_whole_run": l2_gain(results["choc_l2"].log, l2_law),
