@@ -4,16 +4,20 @@ Drake's systems framework.
 
 The block diagram, one module per family of systems:
 
-- ``plant.ScorbotPlant`` (eqs 53-56), ``multibody.MultibodyScorbotPlant``
-- ``trajectory.make_spline_trajectory_source`` (the default: Drake's
-  TrajectorySource over a spline of the IK) and
-  ``trajectory.IKTrajectorySource`` (eq 57 through ``kinematics``)
+- ``systems.plant.ScorbotPlant`` (eqs 53-56) and
+  ``systems.multibody_plant.MultibodyArmPlant`` (any URDF/SDF arm)
+- ``systems.arms``: the robot models (``RobotModel``: the analytic Scorbot,
+  ``MultibodyModel``) and the shipped arms
+- ``systems.trajectory`` / ``systems.reference``: the reference sources
+  (Drake's TrajectorySource over a spline of the IK; joint sines)
+- ``systems.disturbance``, ``systems.hardware`` (encoder, PWM, faults)
 - ``controllers.feedforward.Feedforward`` (eqs 7, 10)
 - ``controllers.critic.ChocCritic`` (eqs 28-39), and
   ``controllers.discrete.DiscreteChoc`` (the 10 ms zoh variant)
+- ``controllers.estimator.ParameterEstimator`` (the adaptive CHOC)
 - ``controllers.saturation`` (eq 4, Remark 3)
-- ``disturbance.DisturbanceSource``
-- ``controllers.rac.RacController`` (the baseline)
+- ``controllers.rac.RacController`` and ``controllers.inverse_dynamics``
+  (the baselines)
 
 ``diagram.build_diagram(config)`` wires them; ``simulation.simulate(config)``
 runs them.

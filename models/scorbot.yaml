@@ -1,6 +1,6 @@
 # Scorbot-ER, 3 joints: the CHOC paper's model (Section IV, eqs 52-56;
-# chop_drake/model.py PAPER_PARAMS), realised by scorbot_er.urdf (derivation in
-# chop_drake/multibody.py). Friction sigma8..10 (viscous) and sigma11..13
+# chop_drake/systems/arms/scorbot_params.py), realised by scorbot_er.urdf
+# (derivation in chop_drake/systems/arms/scorbot_urdf.py). Friction sigma8..10 (viscous) and sigma11..13
 # (Coulomb, symmetric), torque bounds -0.8 / 0.9 N m: the paper's. They act on
 # the paper's delta coordinates (delta3 = q2 + q3 is the absolute forearm
 # angle; the URDF's elbow angle is relative): the controller maps them to the

@@ -526,3 +526,26 @@ def test_checks_fail_on_a_frozen_page(browser, tmp_path):
     assert_drawn(first)
     with pytest.raises(AssertionError, match="changed"):
         assert_changes(first, second)
+
+
+@pytest.mark.parametrize("arm", ["planar2", "puma560"])
+def test_other_shipped_arms_are_drawn_in_a_real_browser(arm, browser,
+                                                        tmp_path):
+    """Each shipped arm's default scenario (2 s), replayed: the page shows
+    the arm (saturated pixels in three hues) and it moves (the Scorbot's
+    page is checked in full above)."""
+    from chop_drake.analysis.browser import ANIMATION_TIME
+
+    config = tmp_path / "c.yaml"
+    config.write_text(f"robot: {{name: {arm}}}\nduration: 2.0\n")
+    run = tmp_path / "run"
+    assert main(["simulate", str(config), "--out", str(run), "--quiet"]) == 0
+    out = tmp_path / "animation.html"
+    assert main(["animate", str(run), "--out", str(out), "--quiet"]) == 0
+    browser.open(out, wait_for=f"{ANIMATION_TIME} !== null")
+    png1 = browser.screenshot()
+    time.sleep(0.8)
+    png2 = browser.screenshot()
+    assert_drawn(png1)
+    assert_drawn(png2)
+    assert_changes(png1, png2)
