@@ -435,6 +435,16 @@ def assert_changes(a, b):
     assert changed >= 500, f"only {changed} pixels changed"
 
 
+def assert_drawn_and_moving(browser):
+    """Two screenshots 0.8 s apart: the arm drawn in both, and moved."""
+    png1 = browser.screenshot()
+    time.sleep(0.8)
+    png2 = browser.screenshot()
+    assert_drawn(png1)
+    assert_drawn(png2)
+    assert_changes(png1, png2)
+
+
 def _now(browser):
     """(page clock, animation time, playing), read at once; the animation
     is brought up to date first (as the page's next frame would), so that
@@ -463,12 +473,7 @@ def test_page_plays_in_a_real_browser(page, browser):
     clock1, anim1, _ = _now(browser)
     rate = (anim1 - anim0) / (clock1 - clock0)
     assert 0.9 < rate < 1.1, f"{rate:.3f} simulated s per s"
-    png1 = browser.screenshot()
-    time.sleep(0.8)
-    png2 = browser.screenshot()
-    assert_drawn(png1)
-    assert_drawn(png2)
-    assert_changes(png1, png2)
+    assert_drawn_and_moving(browser)
     # After the run's duration it starts again (and keeps playing).
     while _now(browser)[0] < clock0 + RUN_S + 0.8:
         time.sleep(0.05)
@@ -543,9 +548,4 @@ def test_other_shipped_arms_are_drawn_in_a_real_browser(arm, browser,
     out = tmp_path / "animation.html"
     assert main(["animate", str(run), "--out", str(out), "--quiet"]) == 0
     browser.open(out, wait_for=f"{ANIMATION_TIME} !== null")
-    png1 = browser.screenshot()
-    time.sleep(0.8)
-    png2 = browser.screenshot()
-    assert_drawn(png1)
-    assert_drawn(png2)
-    assert_changes(png1, png2)
+    assert_drawn_and_moving(browser)
