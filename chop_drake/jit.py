@@ -51,15 +51,40 @@ def cache_dir():
 # Read when a kernel is decorated, hence before any kernel module runs.
 numba.config.CACHE_DIR = cache_dir()
 
+
+
+def _kernel_decorator(**options):
+    """numba.njit(**options); under NUMBA_DISABLE_JIT numba returns the
+    plain function, which is marked here as a kernel with ``py_func`` =
+    itself, so that the code reading kernels (flops, codegen,
+    :func:`python_function`) treats both runs alike."""
+    decorate = numba.njit(**options)
+
+    def wrap(func):
+        kernel = decorate(func)
+        if not isinstance(kernel, CPUDispatcher):
+            kernel.py_func = kernel
+            kernel.is_chop_kernel = True
+        return kernel
+
+    return wrap
+
+
+def is_kernel(value):
+    """Whether ``value`` is a kernel (compiled, or with the JIT off)."""
+    return isinstance(value, CPUDispatcher) or getattr(
+        value, "is_chop_kernel", False)
+
+
 # The decorator of every kernel.
-njit = numba.njit(cache=True, nogil=True)
+njit = _kernel_decorator(cache=True, nogil=True)
 # The same for the small kernels called in inner loops: numba inlines them
 # into their callers (a call that passes arrays costs as much as their
 # arithmetic).
-njit_inline = numba.njit(cache=True, nogil=True, inline="always")
+njit_inline = _kernel_decorator(cache=True, nogil=True, inline="always")
 # For a kernel of long dot products: LLVM may reorder their sums (the only
 # fast-math flag), which lets it vectorize them.
-njit_sums = numba.njit(cache=True, nogil=True, fastmath={"reassoc"})
+njit_sums = _kernel_decorator(cache=True, nogil=True, fastmath={"reassoc"})
 
 _PYTHON = {}
 
@@ -67,7 +92,7 @@ _PYTHON = {}
 def python_function(kernel):
     """``kernel`` as a Python function, the kernels it calls included."""
     if not isinstance(kernel, CPUDispatcher):
-        return kernel
+        return kernel  # already Python (or the JIT is off)
     key = id(kernel)
     if key in _PYTHON:
         return _PYTHON[key]

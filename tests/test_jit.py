@@ -46,3 +46,27 @@ def test_cache_folder_under_numba_cache_dir(tmp_path, monkeypatch):
 
 def test_kernels_compile_into_the_folder():
     assert numba.config.CACHE_DIR == jit.cache_dir()
+
+
+def test_a_zoh_run_with_the_jit_off_counts_the_same_flops(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs the same kernels as Python: a short zoh
+    run completes, its metrics included (the flop count reads the kernels'
+    source, which must be found without numba's dispatchers), and counts
+    what the compiled run counts."""
+    import json
+    import subprocess
+    import sys
+
+    config = tmp_path / "c.yaml"
+    config.write_text("variant: zoh\nduration: 0.3\n")
+    flops = []
+    for disable in ("1", "0"):
+        out = tmp_path / f"run{disable}"
+        env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
+        subprocess.run(
+            [sys.executable, "-m", "chop_drake.cli", "simulate", str(config),
+             "--out", str(out), "--quiet"], check=True, env=env)
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["status"] == "ok"
+        flops.append(metrics["control_step_cost"]["flops_per_step"])
+    assert flops[0] == flops[1] > 1000, flops

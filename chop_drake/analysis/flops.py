@@ -27,7 +27,8 @@ import textwrap
 import time
 
 import numpy as np
-from numba.core.registry import CPUDispatcher
+
+from chop_drake.jit import is_kernel
 
 TRANSCENDENTAL_FLOPS = 20
 CYCLES_PER_FLOP = 4.0
@@ -91,12 +92,12 @@ def counting_kernels(*modules):
     functions = {}
     for module in modules:
         namespace.update({k: v for k, v in vars(module).items()
-                          if not isinstance(v, CPUDispatcher)})
+                          if not is_kernel(v)})
     namespace.update(_flops_op_=_op, _flops_call_=_call,
                      _flops_operator_=operator)
     for module in modules:
         for name, value in vars(module).items():
-            if not isinstance(value, CPUDispatcher):
+            if not is_kernel(value):
                 continue
             if value.py_func.__module__ != module.__name__:
                 continue
@@ -124,7 +125,7 @@ def _model_kernels(law):
 
     modules = [choc_kernels, learning_kernels, base]
     model_module = sys.modules[type(law.model).__module__]
-    analytic = any(isinstance(v_, CPUDispatcher)
+    analytic = any(is_kernel(v_)
                    for v_ in vars(model_module).values())
     if analytic:
         modules.append(model_module)
