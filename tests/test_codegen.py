@@ -266,9 +266,10 @@ def test_software_in_the_loop_agrees_with_python(build_dir, monkeypatch,
     saturation band, so round-off moves its maxima: 1.6 % measured on
     60-70 s (4.34e-4 vs 4.41e-4 rad) since psi_star_dot is off by default
     (a relative 4.4e-5 with it on), hence rtol 3 %. The sampled design
-    (damping, the default) tracks to 1.5e-6 rad over 10-60 s, 10-25
+    (damping, the default) tracks to 2.4e-6 rad over 10-60 s, a few
     float32 ulps of the joint angles, where the two runs' round-off moves
-    the maximum by 2.2e-7 rad (measured): atol 5e-7 there. The first seconds
+    the maximum by 1.9e-8 rad (2.2e-7 with psi_star_dot on): atol 5e-7
+    there. The first seconds
     of learning from zero weights differ more (20 % over 1-2 s): the
     weight updates differ in the learner's ill-determined directions, and
     the trajectories with them."""
