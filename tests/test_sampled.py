@@ -411,3 +411,36 @@ def test_stm32_meets_the_claims():
     assert _claims(m)
     for w in m["steady_windows"]:
         assert max(w["torque_variation_rms"]) <= 5e-3
+
+
+def test_the_design_is_kept_on_disk_and_redone_when_its_inputs_change(
+        tmp_path, monkeypatch):
+    """A second process (here: the in-process cache emptied) reads the
+    design from its file instead of searching again; another
+    sampled_damping is another file, designed anew."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(sd, "_CACHE", {})
+    config = load_config(data="variant: zoh\nduration: 1.0\n")
+    model = make_model(config.robot)
+    first = sd.design_for_config(config, model, make_law)
+    files = list((tmp_path / "sampled_designs").glob("*.json"))
+    assert len(files) == 1
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("searched again")
+
+    monkeypatch.setattr(sd, "_CACHE", {})
+    monkeypatch.setattr(sd, "theta_scale", no_search)
+    again = sd.design_for_config(config, model, make_law)
+    assert again.theta_scale == first.theta_scale < 1.0
+    assert again.damping == first.damping
+    np.testing.assert_array_equal(again.poses, first.poses)
+    other = dataclasses.replace(
+        config, choc=dataclasses.replace(config.choc, sampled_damping=0.2))
+    with pytest.raises(AssertionError, match="searched again"):
+        sd.design_for_config(other, model, make_law)
+    # An unreadable file is designed anew, not an error.
+    files[0].write_text("{not json")
+    monkeypatch.setattr(sd, "_CACHE", {})
+    with pytest.raises(AssertionError, match="searched again"):
+        sd.design_for_config(config, model, make_law)

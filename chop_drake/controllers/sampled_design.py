@@ -34,8 +34,14 @@ velocity where the Coulomb term is flat (20 eps), the worst case.
 """
 
 import dataclasses
+import hashlib
+import json
+import os
+import pathlib
 
 import numpy as np
+
+from chop_drake import jit
 
 # The analysis velocity, in units of the Coulomb smoothing eps (and at
 # least 20 * MIN_EPSILON rad/s when eps is 0): tanh'(20) ~ 1e-17.
@@ -54,6 +60,7 @@ PLANT_SUBSTEPS = 8
 FD_STEP = 1.0e-7
 
 _CACHE = {}
+_PACKAGE = pathlib.Path(__file__).resolve().parent.parent
 
 
 def observer_gains(T, bandwidth, inertia=None, damping=None):
@@ -355,12 +362,54 @@ def analysis_velocity(model):
     return np.full(model.n, VELOCITY_IN_EPS * eps)
 
 
-def cached(key, compute):
-    """compute() once per key in this process (the design search costs
-    about a second; campaigns rebuild the same diagram many times)."""
-    if key not in _CACHE:
-        _CACHE[key] = compute()
-    return _CACHE[key]
+def cached(key, compute, files=()):
+    """compute() once per key: in this process, and across processes
+    through a JSON file (the design search costs about a second, which
+    every ``chop-drake simulate`` of a zoh config paid at start-up). The
+    file's name hashes the key, the package's source and ``files`` (the
+    robot's model files), so a change to any of them designs anew."""
+    if key in _CACHE:
+        return _CACHE[key]
+    path = _design_file(key, files)
+    design = _read_design(path)
+    if design is None:
+        design = compute()
+        _write_design(path, design)
+    _CACHE[key] = design
+    return design
+
+
+def _design_file(key, files):
+    digest = hashlib.sha1(key.encode())
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        digest.update(path.read_bytes())
+    for path in files:
+        if path.is_file():
+            digest.update(path.read_bytes())
+    folder = pathlib.Path(jit.cache_dir()).parent.parent / "sampled_designs"
+    return folder / f"{digest.hexdigest()[:20]}.json"
+
+
+def _read_design(path):
+    try:
+        d = json.loads(path.read_text())
+        d["poses"] = [np.asarray(q, float) for q in d["poses"]]
+        return SampledDesign(**d)
+    except (OSError, ValueError, TypeError, KeyError):
+        return None  # absent or unreadable: design anew
+
+
+def _write_design(path, design):
+    d = dataclasses.asdict(design)
+    d["poses"] = [list(map(float, q)) for q in design.poses]
+    d["velocity"] = list(map(float, design.velocity))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(d))
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache: the design is only kept in memory
 
 
 def design_for_config(config, model, make_law):
@@ -370,6 +419,7 @@ def design_for_config(config, model, make_law):
     config."""
     from chop_drake.controllers.discrete import DiscreteChoc
     from chop_drake.controllers.saturation import tau_a_band
+    from chop_drake.systems.arms.scorbot_urdf import models_dir
     from chop_drake.systems.reference import check_reference
 
     c, hw, T = config.choc, config.hardware, config.sample_period
@@ -419,4 +469,7 @@ def design_for_config(config, model, make_law):
                            hw.velocity_observer, analysis_velocity(model),
                            c.sampled_damping)
 
-    return cached(key, compute)
+    files = list(models_dir().iterdir())
+    if config.robot.urdf:
+        files.append(pathlib.Path(config.robot.urdf))
+    return cached(key, compute, files)
