@@ -52,7 +52,6 @@ def cache_dir():
 numba.config.CACHE_DIR = cache_dir()
 
 
-
 def _kernel_decorator(**options):
     """numba.njit(**options); under NUMBA_DISABLE_JIT numba returns the
     plain function, which is marked here as a kernel with ``py_func`` =
