@@ -213,8 +213,9 @@ delta_ref(0). With `choc.psi_star_dot: true` (the derivation's reading and
 the paper preset's) d/dt psi* inside psi_ref_dot is computed from the
 disturbance-free Z_dot, so tau_d also enters through psi_ref_dot, a path
 the game's D matrix does not contain: `chop-drake hinf` measures the
-disturbance that eq 12 then receives (1.6-2.0 x tau_d) and the claim holds
-against it but not against tau_d. The default leaves d/dt psi* out.
+disturbance that eq 12 then receives, and the gain against it and against
+tau_d, over rho and frequencies (README, "The H-infinity claim"). The
+default leaves d/dt psi* out.
 
 ## Why the printed algorithm behaves as it does
 
