@@ -1,0 +1,32 @@
+"""``chop-drake reproduce`` end to end on a short horizon: every run, the
+figures, the report, read back against the runs' metrics."""
+
+import json
+
+from chop_drake.cli import main
+from chop_drake.studies.reproduce import LABELS, RUNS
+
+
+def test_reproduce_writes_every_run_figure_and_a_report_of_their_metrics(
+        tmp_path):
+    out = tmp_path / "results"
+    assert main(["reproduce", "--out", str(out), "--duration", "2.0",
+                 "--quiet"]) == 0
+    for name in RUNS:
+        metrics = json.loads((out / name / "metrics.json").read_text())
+        assert metrics["status"] == "ok", (name, metrics["reason"])
+        assert (out / name / "log.npz").is_file()
+    for png in ("fig04_weights.png", "fig13_torques.png",
+                "fig14_parameters.png", "learning_curves.png"):
+        assert (out / png).stat().st_size > 10_000, png
+    assert (out / "animation.html").stat().st_size > 1_000_000
+    report = (out / "report.md").read_text()
+    for name in ("choc", "choc_adaptive", "choc_zoh_adaptive", "rac_zoh"):
+        assert LABELS[name] in report, name
+    # The adaptive run's parameter error and the default's 10-60 s error
+    # (an empty window at 2 s: n/a) are the metrics' own.
+    adaptive = json.loads((out / "choc_adaptive" / "metrics.json")
+                          .read_text())
+    error = adaptive["parameter_segments"][0]["parameter_error"]
+    assert f"(x1): {error:.3g}" in report
+    assert "| 10-60 s | n/a |" in report
