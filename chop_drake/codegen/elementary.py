@@ -46,9 +46,8 @@ def cos_poly(r):
 
 
 @njit
-def sin_f(x):
-    """sin x."""
-    k, r = reduce_pio2(x)
+def sin_quadrant(k, r):
+    """sin(k pi/2 + r) for r on [-pi/4, pi/4]."""
     quadrant = k & 3
     if quadrant == 0:
         return sin_poly(r)
@@ -60,14 +59,14 @@ def sin_f(x):
 
 
 @njit
-def cos_f(x):
-    """cos x."""
+def sin_f(x):
+    """sin x."""
     k, r = reduce_pio2(x)
-    quadrant = k & 3
-    if quadrant == 0:
-        return cos_poly(r)
-    if quadrant == 1:
-        return -sin_poly(r)
-    if quadrant == 2:
-        return -cos_poly(r)
-    return sin_poly(r)
+    return sin_quadrant(k, r)
+
+
+@njit
+def cos_f(x):
+    """cos x = sin(x + pi/2): one quadrant on."""
+    k, r = reduce_pio2(x)
+    return sin_quadrant(k + 1, r)

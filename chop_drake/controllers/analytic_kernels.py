@@ -10,9 +10,8 @@ import numpy as np
 
 from chop_drake.controllers.choc_kernels import evaluate, tau_a
 from chop_drake.jit import njit
-from chop_drake.systems.arms.base import friction_into
 from chop_drake.systems.arms.scorbot import (
-    bias_into,
+    dynamics_into,
     friction_coeffs,
     mass_matrix_into,
 )
@@ -35,11 +34,6 @@ def tau_a_analytic(q, v, qr, qdr, qddr, tau_star, psd, fex, p, eps, cst,
     """:func:`choc_kernels.tau_a` with H and h = C v + G + F of eqs 53-56
     at parameters p (Coulomb smoothing eps)."""
     H = np.empty((3, 3), dtype=out.dtype)
-    mass_matrix_into(q, p, H)
     h = np.empty(3, dtype=out.dtype)
-    bias_into(q, v, p, True, h)
-    F = np.empty(3, dtype=out.dtype)
-    friction_into(v, friction_coeffs(p), eps, F)
-    for i in range(3):
-        h[i] += F[i]
+    dynamics_into(q, v, p, friction_coeffs(p), eps, H, h)
     tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, cst, flags, out)

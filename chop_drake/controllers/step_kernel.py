@@ -85,10 +85,10 @@ from chop_drake.controllers.step_layout import (  # noqa: F401 (the layout)
 from chop_drake.controllers.step_stages import (
     compensate,
     learner_runs,
-    nominal_model,
     observe,
 )
 from chop_drake.jit import njit
+from chop_drake.systems.arms.scorbot import dynamics_into
 
 
 @njit
@@ -187,7 +187,7 @@ def sampled_step(state, inp, out, p, fcoef, feps, cst, flags, Gc, Zx, AZx,
     # The nominal model: H(q) and h = C v + G + F.
     H = np.empty((n, n), dtype=dt)
     h = np.empty(n, dtype=dt)
-    nominal_model(q, v, p, fcoef, feps, H, h)
+    dynamics_into(q, v, p, fcoef, feps, H, h)
     fex = np.zeros(n, dtype=dt)
     law = np.empty(size, dtype=dt)
     learn = learner_runs(state, hw, hflags, n, nw)

@@ -31,26 +31,7 @@ from chop_drake.controllers.step_layout import (
     state_offsets,
 )
 from chop_drake.jit import njit
-from chop_drake.systems.arms.base import friction_into
-from chop_drake.systems.arms.scorbot import bias_into, mass_matrix_into
-
-
-@njit
-def nominal_model(q, v, p, fcoef, feps, H, h):
-    """The nominal model at (q, v): H(q) and h = C v + G + F(v).
-
-    Args:
-        q, v: the state (n each).
-        p, fcoef, feps: the Scorbot's parameters and friction.
-        H, h: written (n x n, n).
-    """
-    n = q.shape[0]
-    mass_matrix_into(q, p, H)
-    bias_into(q, v, p, True, h)
-    fr = np.empty(n, dtype=h.dtype)
-    friction_into(v, fcoef, feps, fr)
-    for i in range(n):
-        h[i] += fr[i]
+from chop_drake.systems.arms.scorbot import dynamics_into
 
 
 @njit
@@ -75,7 +56,7 @@ def one_period(q, v, ta, ts, w, p, fcoef, feps, hw, n, qn, vn):
                    hw[b + B_CHI2 * n:b + (B_CHI2 + 1) * n], tau)
     H = np.empty((n, n), dtype=dt)
     h = np.empty(n, dtype=dt)
-    nominal_model(q, v, p, fcoef, feps, H, h)
+    dynamics_into(q, v, p, fcoef, feps, H, h)
     predict_state(q, v, tau, w, H, h, fcoef, feps, hw[H_T], qn, vn)
 
 

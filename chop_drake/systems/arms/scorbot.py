@@ -100,6 +100,24 @@ def friction_coeffs(p):
 
 
 @njit
+def dynamics_into(q, v, p, fcoef, eps, H, h):
+    """The model at (q, v): H(q) of eq 53 and h = C v + G + F(v) of eqs
+    54-56 (friction coefficients fcoef, Coulomb smoothing eps).
+
+    Args:
+        q, v: the state (n each).
+        H, h: written (n x n, n).
+    """
+    n = q.shape[0]
+    mass_matrix_into(q, p, H)
+    bias_into(q, v, p, True, h)
+    fr = np.empty(n, dtype=h.dtype)
+    friction_into(v, fcoef, eps, fr)
+    for i in range(n):
+        h[i] += fr[i]
+
+
+@njit
 def rates_into(x, tau, p, eps, out):
     """[delta_dot; delta_ddot] of eq 3 at x = [delta; delta_dot] and the
     net torque tau (3) into out (6); H is block diagonal (h12 = h13 = 0)."""
