@@ -15,7 +15,9 @@
   for the Cortex-M4F, run under QEMU on a recording; ``DIR/target.json``.
 - ``chop-drake campaign SPEC.yaml --out DIR``: many runs on a Dask cluster
   (``studies/campaign``); ``chop-drake robustness --out DIR``: CHOC
-  against RAC over load factors and disturbances, as a campaign.
+  against RAC over load factors and disturbances, as a campaign;
+  ``chop-drake load-map --out DIR``: the defaults over load factor x change
+  time x variant x adaptation x arm, with a heat map.
 - ``chop-drake faults --out DIR``: CHOC under each fault scenario.
 - ``chop-drake soak --out DIR``: a long zoh run with a random disturbance
   and a load change every 100 s.
@@ -230,6 +232,12 @@ def cmd_robustness(args):
     return robust_main(args)
 
 
+def cmd_load_map(args):
+    from chop_drake.studies.campaign.load_map import main as load_map_main
+
+    return load_map_main(args)
+
+
 def cmd_adaptation(args):
     from chop_drake.studies.adaptation import main as adaptation_main
 
@@ -335,6 +343,25 @@ def make_parser():
     rob = command("robustness", "CHOC against RAC over load factors and "
                   "disturbances", cmd_robustness, "horizon (s; default 60)")
     add_campaign_options(rob)
+    lmap = command("load-map", "the robustness map of the defaults: load "
+                   "factor x change time x variant x adaptation x arm",
+                   cmd_load_map, "(unused: 30 s after each change)")
+    lmap.add_argument("--arms", nargs="*", default=None,
+                      help="arms to map (default: scorbot planar2 puma560)")
+    lmap.add_argument("--variants", nargs="*", default=None,
+                      help="continuous zoh stm32 (default: all three)")
+    lmap.add_argument("--adaptation", nargs="*", default=None,
+                      help="none concurrent_learning (default: both)")
+    lmap.add_argument("--factors", nargs="*", type=float, default=None,
+                      help="load factors (default: 0.25 0.5 0.75 1.5 2 3 4)")
+    lmap.add_argument("--change-times", nargs="*", type=float, default=None,
+                      help="times of the change (s; default: 20 30)")
+    lmap.add_argument("--reduced", action="store_true",
+                      help="the test suite's few cells only")
+    lmap.add_argument("--extra", default=None,
+                      help="YAML appended to every cell's config (e.g. "
+                      "'choc: {psi_star_dot: true}')")
+    add_campaign_options(lmap)
     ada = command("adaptation", "the adaptive CHOC against the nominal one "
                   "and RAC, through load changes and faults",
                   cmd_adaptation, "(unused: each scenario has its own)")

@@ -30,9 +30,13 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
         w = case["wall_s"]
         assert 0 < w["min"] <= w["median"] <= w["max"]
     joints = {r["n"]: r for r in report["law_cost_by_joints"]}
-    assert sorted(joints) == [2, 3, 6]
+    assert sorted(joints) == [2, 3, 6, 7, 12]
     assert joints[6]["weights"] == 78 and joints[2]["weights"] == 10
-    assert all(r["us_per_law_evaluation"] > 0 for r in joints.values())
+    assert joints[12]["weights"] == 300
+    assert all(r["us_per_law_evaluation"]
+               > r["us_per_law_evaluation_without_learner"] > 0
+               for r in joints.values())
+    assert all(math.isfinite(p) for p in report["law_cost_exponent"].values())
     assert all(v["median"] > 0 for v in report["command_s"].values())
     micro = report["microbenchmarks_us"]
     assert all(v > 0 and math.isfinite(v) for v in micro.values())

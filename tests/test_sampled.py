@@ -269,6 +269,36 @@ def test_design_finds_the_stiffest_damped_theta(scorbot):
         config.choc.theta, 3))
 
 
+def test_design_over_loads_holds_the_lighter_arm(scorbot):
+    """The nominal design's loop is unstable on a plant of half the load
+    (the arm lighter than the model: tau* acts through a smaller
+    inertia); sampled_design_loads [0.5, 1] finds a softer Theta whose
+    loop meets the target on both plants."""
+    config, model = scorbot
+    v = sd.analysis_velocity(model)
+    half = model.scaled(0.5)
+    nominal = build_diagram(load_config(data="{variant: zoh, duration: 1}"))
+    d1 = nominal.controller.systems["law"].sampled_design
+    ctrl1 = _controller(config, model, theta_scale=d1.theta_scale)
+    assert sd.loop_damping(ctrl1, half, d1.poses, False, v) < 0
+    both = build_diagram(load_config(data=(
+        "{variant: zoh, duration: 1, choc: {sampled_design_loads: "
+        "[0.5, 1.0]}}")))
+    d2 = both.controller.systems["law"].sampled_design
+    assert d2.theta_scale < d1.theta_scale
+    ctrl2 = _controller(config, model, theta_scale=d2.theta_scale)
+    for plant in (model, half):
+        assert sd.loop_damping(ctrl2, plant, d2.poses, False, v) >= (
+            d2.target - 1e-9)
+
+
+@pytest.mark.parametrize("loads", ["[]", "[0.0]", "[.nan]", "[-1.0]"])
+def test_bad_design_loads_name_the_field(loads):
+    with pytest.raises(ConfigError, match="choc.sampled_design_loads"):
+        load_config(data=f"{{variant: zoh, choc: {{sampled_design_loads: "
+                         f"{loads}}}}}")
+
+
 # -- wiring and validation ---------------------------------------------
 def test_stm32_preset_wires_compensation_and_observer():
     config = load_config(data="{variant: zoh, hardware: {preset: stm32}, "

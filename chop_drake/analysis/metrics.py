@@ -178,7 +178,9 @@ def _bounds(x):
     )
 
 
-def _inside(lo, hi, low, high):
+def inside_bounds(lo, hi, low, high):
+    """Whether the per-joint range [lo, hi] is inside [low, high], to
+    BOUND_TOLERANCE_NM."""
     return bool(
         np.all(np.asarray(lo) >= np.asarray(low) - BOUND_TOLERANCE_NM)
         and np.all(np.asarray(hi) <= np.asarray(high) + BOUND_TOLERANCE_NM))
@@ -189,7 +191,7 @@ def command_inside(tau_cmd, chi1, chi2):
     the actuator clip) is inside [chi1, chi2] per joint, to
     BOUND_TOLERANCE_NM: the clip never acted."""
     tau_cmd = np.atleast_2d(np.asarray(tau_cmd, dtype=float))
-    return _inside(tau_cmd.min(axis=0), tau_cmd.max(axis=0), chi1, chi2)
+    return inside_bounds(tau_cmd.min(axis=0), tau_cmd.max(axis=0), chi1, chi2)
 
 
 # The paper's claims (Section IV-A): the max joint error (rad) over the
@@ -251,14 +253,14 @@ def claims_check(metrics, nu1, nu2, chi1, chi2):
         "claim": f"commanded torque inside [{_bounds(chi1)}, "
                  f"{_bounds(chi2)}] N*m (before the actuator clip)",
         "value": [metrics["tau_cmd_min"], metrics["tau_cmd_max"]],
-        "pass": _inside(metrics["tau_cmd_min_per_joint"],
+        "pass": inside_bounds(metrics["tau_cmd_min_per_joint"],
                         metrics["tau_cmd_max_per_joint"], chi1, chi2),
     })
     if "tau_star_min" in metrics:
         rows.append({
             "claim": f"tau_star inside [{_bounds(nu1)}, {_bounds(nu2)}] N*m",
             "value": [metrics["tau_star_min"], metrics["tau_star_max"]],
-            "pass": _inside(metrics["tau_star_min_per_joint"],
+            "pass": inside_bounds(metrics["tau_star_min_per_joint"],
                             metrics["tau_star_max_per_joint"], nu1, nu2),
         })
     if metrics.get("weights_settle_time_s") is not None:

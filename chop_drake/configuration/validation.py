@@ -217,9 +217,21 @@ def _validate_choc(config, n):
             and 0.0 < c.sampled_damping < 1.0):
         _fail("choc.sampled_damping", c.sampled_damping,
               "must be in (0, 1): a damping ratio")
+    loads = c.sampled_design_loads
+    if not (isinstance(loads, list) and loads and all(
+            isinstance(f, (int, float)) and math.isfinite(f) and f > 0
+            for f in loads)):
+        _fail("choc.sampled_design_loads", loads,
+              "must be a non-empty list of load factors > 0")
     if not (isinstance(c.learning_period, int) and c.learning_period >= 1):
         _fail("choc.learning_period", c.learning_period,
               "must be an integer >= 1 (samples between learner steps)")
+    if not (isinstance(c.learning_interval, (int, float))
+            and math.isfinite(c.learning_interval)
+            and c.learning_interval >= 0):
+        _fail("choc.learning_interval", c.learning_interval,
+              "must be a finite time >= 0 (s; 0: the learner at every "
+              "derivative evaluation)")
     if c.learning_until is not None and not (
             math.isfinite(c.learning_until) and c.learning_until >= 0):
         _fail("choc.learning_until", c.learning_until,
@@ -234,6 +246,10 @@ def _validate_choc(config, n):
     if c.learning_freeze_residual is not None:
         _positive("choc.learning_freeze_residual",
                   c.learning_freeze_residual)
+    if config.variant == "zoh" and c.learning_interval != 0:
+        _fail("choc.learning_interval", c.learning_interval,
+              "the continuous critic's learner schedule: the sampled "
+              "controller (variant zoh) has learning_period instead")
     if config.variant != "zoh":
         for name, off in (("learning_period", 1), ("learning_until", None),
                           ("learning_freeze_residual", None)):

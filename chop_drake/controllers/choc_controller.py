@@ -202,7 +202,8 @@ def _law(model, opts, q0, qc, period, hw, limits, design, poses):
     if period and opts.sampled_design == "damping" and design is None:
         poses = pick_design_poses(model, [q0] if poses is None else poses, qc)
         design = tune_theta(lambda s: law_with(s, "off"), model, period,
-                            poses, limits, hw, opts.sampled_damping)
+                            poses, limits, hw, opts.sampled_damping,
+                            opts.sampled_design_loads)
     law = law_with(1.0 if design is None else design.theta_scale,
                    dtype=np.float32 if (hw.float32 and period)
                    else np.float64)

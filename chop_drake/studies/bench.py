@@ -138,14 +138,19 @@ def main(args):
             print(f"  {name}: done", file=sys.stderr)
     report["cases"] = cases
     _print_table(cases)
-    report["law_cost_by_joints"] = parts.law_cost_by_joints(
-        300 if quick else 2000)
-    print("\nthe law's cost against the number of joints:")
-    for r in report["law_cost_by_joints"]:
-        print(f"  {r['arm']:8s} n = {r['n']}: {r['weights']:3d} weights, "
-              f"{r['extrapolation_states']:4d} extrapolation states, "
-              f"{r['us_per_law_evaluation']:8.1f} us per law evaluation, "
-              f"{r['us_per_model_dynamics']:6.1f} us per model dynamics")
+    rows, exponents = parts.law_cost_by_joints(300 if quick else 2000)
+    report["law_cost_by_joints"] = rows
+    report["law_cost_exponent"] = exponents
+    print("\nthe law's cost against the number of joints (us per "
+          "evaluation, best of 5):")
+    for r in rows:
+        print(f"  {r['arm']:8s} n = {r['n']:2d}: {r['weights']:3d} weights,"
+              f" {r['extrapolation_states']:4d} extrapolation states, "
+              f"{r['us_per_law_evaluation']:9.1f} with the learner, "
+              f"{r['us_per_law_evaluation_without_learner']:7.1f} without,"
+              f" {r['us_per_model_dynamics']:6.1f} per model dynamics")
+    print(f"  fitted cost ~ n^p: p = {exponents['with_learner']:.2f} with "
+          f"the learner, {exponents['without_learner']:.2f} without")
     report["command_s"] = parts.command_times(
         1 if quick else repeat, 5.0 if quick else 120.0)
     print("\nthe whole command chop-drake simulate (paper scenario, start-up"

@@ -226,36 +226,104 @@ def jit_info():
             "first_law_evaluation_s": time.perf_counter() - t0}
 
 
+# The stress case of the law's scaling: a serial chain of this many joints.
+STRESS_JOINTS = 12
+
+
+def chain_urdf(n, path):
+    """A serial chain of n actuated revolute joints (0.25 m links of 1 kg,
+    axes alternating z and y), written to ``path``: the law's stress
+    case."""
+    links, joints = [], []
+    for i in range(n + 1):
+        links.append(
+            f'<link name="l{i}"><inertial><origin xyz="0 0 0.125"/>'
+            f'<mass value="1.0"/><inertia ixx="0.006" iyy="0.006" '
+            f'izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    for i in range(n):
+        axis = "0 0 1" if i % 2 == 0 else "0 1 0"
+        joints.append(
+            f'<joint name="j{i + 1}" type="revolute"><parent link="l{i}"/>'
+            f'<child link="l{i + 1}"/><origin xyz="0 0 0.25"/>'
+            f'<axis xyz="{axis}"/><limit lower="-3" upper="3" effort="100"'
+            f' velocity="3"/></joint><transmission name="t{i + 1}"><type>'
+            f'transmission_interface/SimpleTransmission</type><joint '
+            f'name="j{i + 1}"><hardwareInterface>EffortJointInterface'
+            f'</hardwareInterface></joint><actuator name="m{i + 1}"/>'
+            f'</transmission>')
+    path.write_text('<?xml version="1.0"?><robot name="chain">'
+                    + "".join(links) + "".join(joints) + "</robot>")
+    return path
+
+
+def _exponent(ns, costs):
+    """The fitted exponent p of cost ~ n^p (least squares in log-log)."""
+    return float(np.polyfit(np.log(ns), np.log(costs), 1)[0])
+
+
 def law_cost_by_joints(n_calls=2000):
-    """us per law evaluation (psi*, the policy, the Gauss-Newton learner
-    at its nz^2 extrapolation states) against the number of joints: the
-    planar arm (2), the Scorbot (3), the PUMA 560 (6); the nominal H(q)
-    evaluated once outside the timed call."""
+    """us per law evaluation against the number of joints, with the
+    Gauss-Newton learner (at its nz^2 extrapolation states) and without it
+    (what a derivative evaluation pays with ``learning_interval`` > 0):
+    planar2 (2), the Scorbot (3), the PUMA 560 (6), the Panda (7) and a
+    12-joint chain (the stress case); the nominal H(q) evaluated once
+    outside the timed call. Returns (rows, fitted exponents)."""
+    import tempfile
+    from pathlib import Path
+
     from chop_drake.configuration import load_config
     from chop_drake.diagram import make_law
     from chop_drake.systems.arms.registry import make_model
 
     rows = []
-    for name in ("planar2", "scorbot", "puma560"):
-        config = load_config(data=f"robot: {{name: {name}}}")
-        law = make_law(config, make_model(config.robot))
-        n = law.n
-        w = law.riccati_weights()
-        q, v = law.q_init + 1e-3, np.full(n, 0.01)
-        H = law.model.mass_matrix(q)
-        z = np.zeros(n)
-        per = _time_calls(lambda i, law=law, q=q, v=v, w=w, H=H, z=z: (
-            law.evaluate(q, v, law.q_init, z, w, H=H)), n_calls)
-        t0 = time.perf_counter()
-        for _ in range(200):
-            law.model.dynamics(q, v)
-        rows.append({
-            "arm": name, "n": n, "weights": law.num_weights,
-            "extrapolation_states": int(law.Zx.shape[0]),
-            "us_per_law_evaluation": per,
-            "us_per_model_dynamics": 1e6 * (time.perf_counter() - t0) / 200,
-        })
-    return rows
+    with tempfile.TemporaryDirectory() as tmp:
+        chain = chain_urdf(STRESS_JOINTS, Path(tmp) / "chain.urdf")
+        bounds = ", ".join(["50.0"] * STRESS_JOINTS)
+        specs = [(name, f"robot: {{name: {name}}}") for name in (
+            "planar2", "scorbot", "puma560", "panda")]
+        specs.append((f"chain{STRESS_JOINTS}", (
+            f"robot: {{urdf: {chain}, end_effector: l{STRESS_JOINTS}, "
+            f"base_link: l0, "
+            f"torque_bounds: {{lower: [{bounds.replace('5', '-5')}], "
+            f"upper: [{bounds}]}}}}\n"
+            f"trajectory: {{kind: joint_sine, center: "
+            f"[{', '.join(['0.3'] * STRESS_JOINTS)}], amplitude: "
+            f"[{', '.join(['0.1'] * STRESS_JOINTS)}], frequency: "
+            f"[{', '.join(['0.1'] * STRESS_JOINTS)}]}}")))
+        for name, yaml in specs:
+            config = load_config(data=yaml)
+            law = make_law(config, make_model(config.robot))
+            n = law.n
+            w = law.riccati_weights()
+            q, v = law.q_init + 1e-3, np.full(n, 0.01)
+            H = law.model.mass_matrix(q)
+            z = np.zeros(n)
+            calls = max(n_calls // (1 if n < 10 else 50), 20)
+            per = {}
+            for learn in (True, False):
+                per[learn] = _time_calls(
+                    lambda i, law=law, q=q, v=v, w=w, H=H, z=z, learn=learn:
+                    law.evaluate(q, v, law.q_init, z, w, H=H, learn=learn),
+                    calls)
+            t0 = time.perf_counter()
+            for _ in range(200):
+                law.model.dynamics(q, v)
+            rows.append({
+                "arm": name, "n": n, "weights": law.num_weights,
+                "extrapolation_states": int(law.Zx.shape[0]),
+                "us_per_law_evaluation": per[True],
+                "us_per_law_evaluation_without_learner": per[False],
+                "us_per_model_dynamics":
+                    1e6 * (time.perf_counter() - t0) / 200,
+            })
+    ns = [r["n"] for r in rows]
+    exponents = {
+        "with_learner": _exponent(ns, [r["us_per_law_evaluation"]
+                                       for r in rows]),
+        "without_learner": _exponent(
+            ns, [r["us_per_law_evaluation_without_learner"] for r in rows]),
+    }
+    return rows, exponents
 
 
 def command_times(repeat=3, duration=120.0):

@@ -47,6 +47,8 @@ STUDIES = {
     "robustness": ("chop-drake robustness", "robustness.md"),
     "ablate": ("chop-drake ablate", "ablation.md"),
     "drop-in": ("chop-drake drop-in", "drop_in.md"),
+    "load-map": ("chop-drake load-map", "load_map.md"),
+    "load-map-misses": ("chop-drake load-map", "load_map_misses.md"),
 }
 # The reproduce runs of the paper scenario (choc_l2 has a scenario of its
 # own: Definition 2's block).

@@ -138,6 +138,14 @@ class ChocConfig:
     # (nz (nz + 1) / 2 = 21, as many as the weights: the residuals then
     # determine the step exactly; the learner's cost drops by about 40 %).
     extrapolation_states: str = "pairs"
+    # The continuous critic's learner (variant continuous): 0 runs it at
+    # every derivative evaluation (the ODE of eq 39); T_L > 0 runs it in a
+    # periodic event every T_L s and holds its w_dot between events (the
+    # weights stay continuous state): on 7 joints the learner costs about
+    # 40 x the rest of the law. Near the game's solution (initial_weights:
+    # riccati) 0.01 s tracks as 0 does; from zero weights the held step
+    # diverges (docs/readings.md#learning-schedule).
+    learning_interval: float = 0.0
     # The sampled learner's schedule (variant zoh). The learner runs every
     # learning_period samples and then takes a weight step of
     # learning_period T (forward Euler over the skipped samples); between
@@ -163,6 +171,14 @@ class ChocConfig:
     # measured on the paper scenario near zeta = 0
     # (docs/results/sampled.md).
     sampled_damping: float = 0.1
+    # The sampled design's plants (damping): the load factors at which the
+    # linearized sampled loop must reach sampled_damping, the plant's
+    # inertial and friction parameters times each while the controller
+    # keeps the nominal model. [1.0]: the nominal plant only. A lighter
+    # arm raises the loop's gain: at 10 ms the default design's loop is
+    # unstable at x0.5 (docs/results/load-map.md).
+    sampled_design_loads: list[float] = dataclasses.field(
+        default_factory=lambda: [1.0])
 
 
 def preset(name):

@@ -49,6 +49,16 @@ class ChocCritic(LeafSystem):
     (an estimate); the nominal model's when unconnected. The law's H(q) and
     the learner's extrapolation at the critic pose both use them, so the
     critic re-learns when they move.
+
+    ``learning_interval`` T_L > 0 (the config's; 0 by default): the
+    learner runs in a periodic event every T_L
+    seconds (from t = 0) at the current state and weights, and its w_dot
+    is held until the next event (a discrete-state group with the
+    learner's residual); the weights stay continuous state, integrating the
+    held rate. The law's evaluation at each derivative then leaves the
+    learner out: on 7 joints the learner costs about 40 times the rest of
+    the law (``chop-drake bench``). T_L = 0: the learner at every
+    derivative evaluation, the ODE of eq 39.
     """
 
     def __init__(self, law, initial_weights, num_parameters=0):
@@ -75,6 +85,15 @@ class ChocCritic(LeafSystem):
             name="theta", size=num_parameters) if num_parameters else None)
         w0 = np.asarray(initial_weights, dtype=float)
         weights = self.DeclareContinuousState(BasicVector(w0))
+        self._interval = float(c.learning_interval)
+        self._held = None
+        if self._interval > 0.0 and c.learning != "off":
+            # [w_dot (nw), the learner's residual]: bellman_error[1].
+            self._held = self.DeclareDiscreteState(law.num_weights + 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._interval, offset_sec=0.0,
+                update=self.UpdateLearner,
+            )
         self._stack = None
         if c.learning == "paper" and c.stack == "recorded":
             self._stack = StackLayout(c.stack_size, law.num_weights, n)
@@ -126,16 +145,20 @@ class ChocCritic(LeafSystem):
         x = context.get_discrete_state(self._stack_index).value()
         return stack_pairs(self._law, self._stack, x, w, self._frozen)
 
-    def CalcStep(self, context, abstract_value):
+    def _evaluate(self, context, learn):
         x = self._state.Eval(context)
         w = self.get_weights(context)
         n = self._n
         Gc = adapt(self._law, self._theta, context)
-        abstract_value.set_value(self._law.evaluate(
+        return self._law.evaluate(
             x[:n], x[n:], self._ref.Eval(context),
-            self._ref_dot.Eval(context), w, stack=self._pairs(context, w),
+            self._ref_dot.Eval(context), w,
+            stack=self._pairs(context, w) if learn else None, learn=learn,
             Gc=Gc,
-        ))
+        )
+
+    def CalcStep(self, context, abstract_value):
+        abstract_value.set_value(self._evaluate(context, self._held is None))
 
     def EvalStep(self, context):
         """The cached :class:`~chop_drake.controllers.choc.law_step.LawStep`."""
@@ -148,7 +171,11 @@ class ChocCritic(LeafSystem):
         output.SetFromVector(self.EvalStep(context).d_hat)
 
     def CalcBellman(self, context, output):
-        output.SetFromVector(self.EvalStep(context).bellman)
+        bellman = self.EvalStep(context).bellman
+        if self._held is not None:
+            bellman = [bellman[0], context.get_discrete_state(
+                self._held).GetAtIndex(self._law.num_weights)]
+        output.SetFromVector(bellman)
 
     def CalcZ(self, context, output):
         output.SetFromVector(self.EvalStep(context).Z)
@@ -157,7 +184,18 @@ class ChocCritic(LeafSystem):
         output.SetFromVector(self.EvalStep(context).psi_star_dot)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._held is not None:
+            held = context.get_discrete_state(self._held).value()
+            derivatives.SetFromVector(held[:-1])
+            return
         derivatives.SetFromVector(self.EvalStep(context).wdot)
+
+    def UpdateLearner(self, context, discrete_state):
+        """The held learner's event: w_dot and the residual at this
+        instant."""
+        step = self._evaluate(context, True)
+        discrete_state.get_mutable_vector(self._held).SetFromVector(
+            np.append(step.wdot, step.bellman[1]))
 
     def RecordPoint(self, context, discrete_state):
         step = self.EvalStep(context)

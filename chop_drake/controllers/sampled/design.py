@@ -260,17 +260,20 @@ def equivalent_damping(z, T):
     return out
 
 
-def loop_damping(ctrl, model, poses, finite_difference, velocity):
-    """min over ``poses`` and over the eigenvalues of :func:`loop_jacobian`
-    (at velocity ``velocity``, n, on every pose) of their
-    :func:`equivalent_damping`: > 0 iff the sampled loop is stable there,
-    and the period-2 mode of a too-stiff design has the smallest."""
+def loop_damping(ctrl, plants, poses, finite_difference, velocity):
+    """min over the ``plants`` (a model, or a list of them: the nominal and
+    load-scaled ones), over ``poses`` and over the eigenvalues of
+    :func:`loop_jacobian` (at velocity ``velocity``, n, on every pose) of
+    their :func:`equivalent_damping`: > 0 iff the sampled loop is stable
+    there, and the period-2 mode of a too-stiff design has the smallest."""
     worst = np.inf
-    for q in poses:
-        J = loop_jacobian(ctrl, model, np.asarray(q, float),
-                          np.asarray(velocity, float), finite_difference)
-        zeta = equivalent_damping(np.linalg.eigvals(J), ctrl.sample_period)
-        worst = min(worst, float(zeta.min()))
+    for model in plants if isinstance(plants, (list, tuple)) else [plants]:
+        for q in poses:
+            J = loop_jacobian(ctrl, model, np.asarray(q, float),
+                              np.asarray(velocity, float), finite_difference)
+            zeta = equivalent_damping(np.linalg.eigvals(J),
+                                      ctrl.sample_period)
+            worst = min(worst, float(zeta.min()))
     return worst
 
 
@@ -309,7 +312,7 @@ class SampledDesign:
         }
 
 
-def theta_scale(make_controller, model, poses, finite_difference, velocity,
+def theta_scale(make_controller, plants, poses, finite_difference, velocity,
                 target):
     """The largest s in [S_MIN, 1] with loop_damping(make_controller(s))
     >= target: a scan down from s = 1 by SCAN_FACTOR, then bisection (on
@@ -318,7 +321,7 @@ def theta_scale(make_controller, model, poses, finite_difference, velocity,
     (its damping says so)."""
 
     def damping(s):
-        return loop_damping(make_controller(s), model, poses,
+        return loop_damping(make_controller(s), plants, poses,
                             finite_difference, velocity)
 
     z1 = damping(1.0)

@@ -30,7 +30,7 @@ from chop_drake.systems.reference import check_reference
 
 
 def tune_theta(make_law, model, period, poses, torque_limits, hardware,
-               target):
+               target, loads=(1.0,)):
     """The :class:`SampledDesign` of a sampled CHOC.
 
     Args:
@@ -42,6 +42,8 @@ def tune_theta(make_law, model, period, poses, torque_limits, hardware,
         hardware: the HardwareConfig (delay, compensation, observer,
             finite differences).
         target: the damping ratio to reach (``choc.sampled_damping``).
+        loads: the load factors of the plants on which to reach it
+            (``choc.sampled_design_loads``; 1: the nominal model).
     """
     hw = hardware
     q_critic = make_law(1.0).q_critic
@@ -64,7 +66,8 @@ def tune_theta(make_law, model, period, poses, torque_limits, hardware,
             delay_compensation=hw.delay_compensation, observer_gains=gains,
         )
 
-    return theta_scale(make_controller, model, poses,
+    plants = [model if f == 1.0 else model.scaled(f) for f in loads]
+    return theta_scale(make_controller, plants, poses,
                        hw.finite_difference_velocity and not
                        hw.velocity_observer, analysis_velocity(model), target)
 
@@ -99,7 +102,7 @@ def design_for_config(config, model, make_law):
         chi2 = np.asarray(config.chi2, float)
         lo, hi = tau_a_band(chi1, chi2, c.nu1, c.nu2, c.tau_a_band)
         return tune_theta(law_with, model, T, poses, (lo, hi, chi1, chi2),
-                          hw, c.sampled_damping)
+                          hw, c.sampled_damping, c.sampled_design_loads)
 
     files = list(models_dir().iterdir())
     if config.robot.urdf:

@@ -1,0 +1,271 @@
+"""``chop-drake load-map --out DIR``: the robustness map of the defaults, as
+a campaign.
+
+Each shipped arm runs its own default scenario (``robot: {name: ...}``
+alone) from the default start, with its load multiplied at a change time
+by each factor, in each variant (continuous, zoh at 10 ms, zoh with the
+STM32 preset) and with and without the adaptive CHOC. The metric windows
+are derived from the scenario (10 s to the change, the 10 s after it, the
+rest), and each cell is judged by the goals of the defaults:
+
+- every run ends ``ok`` (no joint lost: ``max_tracking_error``);
+- from 10 s after the change on, the joint error is at most
+  NOMINAL_GOAL_RAD (2e-3 rad) for factors 0.5-2 without adaptation and at
+  most ADAPTIVE_GOAL_RAD (1.2e-3 rad) for every factor with it; the other
+  cells need only stay bounded;
+- the command before the final clip (``tau_cmd``) never leaves the bounds.
+
+Writes the campaign (results.csv, summary.md, runs/), ``load_map.md`` (the
+table), ``load_map_misses.md`` (the cells that miss, by name, and why),
+``load_map.json`` and ``load_map.png`` (the heat map: the error from 10 s
+after the change, per cell).
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from chop_drake.analysis.metrics import inside_bounds
+from chop_drake.atomic import atomic_write
+from chop_drake.configuration import ConfigError, load_config
+
+ARMS = ("scorbot", "planar2", "puma560")
+VARIANTS = {
+    "continuous": "",
+    "zoh": "variant: zoh\n",
+    "stm32": "variant: zoh\nhardware: {preset: stm32}\n",
+}
+ADAPTATION = ("none", "concurrent_learning")
+FACTORS = (0.25, 0.5, 0.75, 1.5, 2.0, 3.0, 4.0)
+CHANGE_TIMES = (20.0, 30.0)
+# The time from the change to the end of a run (s): 10 s to re-settle and
+# 20 s of steady tracking.
+AFTER_CHANGE_S = 30.0
+NOMINAL_GOAL_RAD = 2.0e-3
+NOMINAL_FACTORS = (0.5, 2.0)
+ADAPTIVE_GOAL_RAD = 1.2e-3
+FIELDS = ["arm", "variant", "adaptation", "change_time", "load_factor"]
+# A few cells for the test suite: the load halved at zoh, tripled without
+# adaptation, doubled with it, on a short horizon (the change at 12 s).
+REDUCED = (
+    ("scorbot", "zoh", "none", 0.5),
+    ("scorbot", "continuous", "none", 3.0),
+    ("scorbot", "zoh", "concurrent_learning", 2.0),
+    ("planar2", "continuous", "none", 0.5),
+)
+
+
+def map_config(arm, variant, adaptation, factor, change_time, extra=""):
+    """The Config of one cell (validated); ``extra``: YAML appended."""
+    data = (
+        f"robot: {{name: {arm}}}\n{VARIANTS[variant]}"
+        f"duration: {change_time + AFTER_CHANGE_S!r}\n"
+        f"parameter_change: {{time: {change_time!r}, "
+        f"factor: {float(factor)!r}}}\n"
+        f"adaptation: {{kind: {adaptation}}}\n{extra}"
+    )
+    return load_config(data=data)
+
+
+def map_design(arms=ARMS, variants=tuple(VARIANTS), adaptation=ADAPTATION,
+               factors=FACTORS, change_times=CHANGE_TIMES, cells=None,
+               extra=""):
+    """The campaign design (columns FIELDS): the product of the axes, or
+    the given ``cells`` (arm, variant, adaptation, factor) at each change
+    time."""
+    from chop_drake.studies.campaign.design import design_from_configs
+
+    if cells is None:
+        cells = [(a, v, k, f) for a in arms for v in variants
+                 for k in adaptation for f in factors]
+    entries = [
+        (dict(zip(FIELDS, (a, v, k, tc, f), strict=True)),
+         map_config(a, v, k, f, tc, extra))
+        for a, v, k, f in cells for tc in change_times
+    ]
+    spec = {"study": "load-map", "extra": extra,
+            "change_times": list(change_times)}
+    return design_from_configs(FIELDS, entries, spec)
+
+
+def after_change_error(row):
+    """The max joint error from 10 s after the change to the end (window
+    3 of the derived windows); inf when the run is not ok."""
+    if row["status"] != "ok":
+        return math.inf
+    e = row.get("window3_max_joint_error_rad")
+    return math.nan if e in (None, "") else float(e)
+
+
+def goal(row):
+    """The cell's error goal (rad), or None where it only has to stay
+    bounded."""
+    if row["adaptation"] != "none":
+        return ADAPTIVE_GOAL_RAD
+    lo, hi = NOMINAL_FACTORS
+    return NOMINAL_GOAL_RAD if lo <= row["load_factor"] <= hi else None
+
+
+def verdict(row, command_inside=True):
+    """(holds, why) of one cell."""
+    e = after_change_error(row)
+    if not np.isfinite(e):
+        return False, row["status"]
+    if not command_inside:
+        return False, "command outside the bounds"
+    g = goal(row)
+    if g is not None and not e <= g:
+        return False, f"{e:.2e} rad > {g:g}"
+    return True, ""
+
+
+def command_inside_bounds(metrics):
+    """Whether the run's command before the final clip (tau_cmd) stayed
+    inside its torque bounds in every sample (its metrics.json)."""
+    bounds = metrics.get("torque_bounds")
+    if bounds is None or "tau_cmd_min_per_joint" not in metrics:
+        return None
+    return inside_bounds(metrics["tau_cmd_min_per_joint"],
+                   metrics["tau_cmd_max_per_joint"], bounds["lower"],
+                   bounds["upper"])
+
+
+def load_cells(out, rows):
+    """Each row with its verdict and the command check, read from its
+    run's ``runs/<run>/metrics.json`` (None when the run wrote none)."""
+    cells = []
+    for r in rows:
+        path = Path(out) / "runs" / str(r["run"]) / "metrics.json"
+        inside = command_inside_bounds(json.loads(path.read_text())) if (
+            path.exists()) else None
+        holds, why = verdict(r, inside is not False)
+        cells.append(r | {"after_change_error_rad": after_change_error(r),
+                          "holds": holds, "why": why,
+                          "command_inside_bounds": inside})
+    return cells
+
+
+def map_table(cells):
+    """Markdown: per arm, a row per (variant, adaptation, change time), a
+    column per factor; a cell that misses is marked ✗."""
+    factors = sorted({c["load_factor"] for c in cells})
+    lines = ["| arm | variant | adaptation | change (s) | "
+             + " | ".join(f"x{f:g}" for f in factors) + " |",
+             "|---|---|---|---" + "|---" * len(factors) + "|"]
+    table = {}
+    for c in cells:
+        e = c["after_change_error_rad"]
+        text = c["status"] if not np.isfinite(e) else f"{e:.1e}"
+        if not c["holds"]:
+            text += " ✗"
+        key = (c["arm"], c["variant"], c["adaptation"], c["change_time"])
+        table.setdefault(key, {})[c["load_factor"]] = text
+    for (a, v, k, tc), by_f in table.items():
+        lines.append(f"| {a} | {v} | {k} | {tc:g} | "
+                     + " | ".join(by_f.get(f, "-") for f in factors) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def misses(cells):
+    """Markdown table of the cells that miss, by name, and why."""
+    bad = [c for c in cells if not c["holds"]]
+    if not bad:
+        return "Every cell holds.\n"
+    return ("| arm | variant | adaptation | load factor | change (s) | why |\n"
+            "|---|---|---|---|---|---|\n" + "".join(
+                f"| {c['arm']} | {c['variant']} | {c['adaptation']} | "
+                f"x{c['load_factor']:g} | {c['change_time']:g} | "
+                f"{c['why']} |\n" for c in bad))
+
+
+def plot_map(cells, path):
+    """The heat map: one panel per arm, rows (variant, adaptation),
+    columns (factor, change time); the color is the error from 10 s after
+    the change, a cross marks a cell that misses."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    arms = list(dict.fromkeys(c["arm"] for c in cells))
+    rows = list(dict.fromkeys((c["variant"], c["adaptation"])
+                              for c in cells))
+    cols = sorted({(c["load_factor"], c["change_time"]) for c in cells})
+    finite = [e for c in cells
+              if np.isfinite(e := c["after_change_error_rad"]) and e > 0]
+    norm = LogNorm(vmin=min(finite, default=1e-5),
+                   vmax=max(finite, default=1e-1))
+    fig = Figure(figsize=(0.55 * len(cols) + 3.0, 1.4 + 2.2 * len(arms)))
+    axes = fig.subplots(len(arms), 1, squeeze=False)[:, 0]
+    image = None
+    for ax, arm in zip(axes, arms, strict=True):
+        grid = np.full((len(rows), len(cols)), np.nan)
+        for c in cells:
+            if c["arm"] != arm:
+                continue
+            i = rows.index((c["variant"], c["adaptation"]))
+            j = cols.index((c["load_factor"], c["change_time"]))
+            e = c["after_change_error_rad"]
+            grid[i, j] = e if np.isfinite(e) and e > 0 else np.nan
+            if not c["holds"]:
+                ax.text(j, i, "x", ha="center", va="center", fontsize=9,
+                        color="red", fontweight="bold")
+        image = ax.imshow(grid, cmap="viridis_r", norm=norm, aspect="auto")
+        ax.set_yticks(range(len(rows)),
+                      [f"{v}, {'adaptive' if k != 'none' else 'nominal'}"
+                       for v, k in rows], fontsize=7)
+        ax.set_xticks(range(len(cols)), [f"x{f:g}\n{t:g}s" for f, t in cols],
+                      fontsize=6)
+        ax.set_title(f"{arm}: max |joint error| from 10 s after the change",
+                     fontsize=9)
+    fig.colorbar(image, ax=list(axes), label="rad (blank: lost or failed)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+
+
+def write_map(out, rows):
+    """load_map.md, load_map.json and load_map.png from the campaign's
+    rows; returns the cells."""
+    out = Path(out)
+    cells = load_cells(out, rows)
+    plot_map(cells, out / "load_map.png")
+    held = sum(c["holds"] for c in cells)
+    atomic_write(out / "load_map.md", (
+        f"# The robustness map of the defaults\n\n{held} of {len(cells)} "
+        f"cells hold. Max joint error from 10 s after the change (rad); "
+        f"✗: the cell misses its goal (load_map_misses.md says why).\n\n"
+        f"{map_table(cells)}"))
+    atomic_write(out / "load_map_misses.md",
+                 f"# The cells that miss\n\n{misses(cells)}")
+    atomic_write(out / "load_map.json", json.dumps(
+        [{k: c[k] for k in (*FIELDS, "status", "after_change_error_rad",
+                            "holds", "why", "command_inside_bounds")}
+         for c in cells], indent=1, default=float))
+    return cells
+
+
+def main(args):
+    """``chop-drake load-map``."""
+    from chop_drake.studies.campaign.cli import campaign_options, report
+    from chop_drake.studies.campaign.engine import run_campaign
+
+    if args.reduced:
+        design = map_design(cells=REDUCED, change_times=(12.0,),
+                            extra=args.extra or "")
+    else:
+        unknown = set(args.variants or ()) - set(VARIANTS)
+        if unknown:
+            raise ConfigError(f"load-map --variants: unknown {sorted(unknown)}"
+                              f" (one of {list(VARIANTS)})")
+        design = map_design(
+            arms=tuple(args.arms or ARMS),
+            variants=tuple(args.variants or VARIANTS),
+            adaptation=tuple(args.adaptation or ADAPTATION),
+            factors=tuple(args.factors or FACTORS),
+            change_times=tuple(args.change_times or CHANGE_TIMES),
+            extra=args.extra or "")
+    result = run_campaign(design, args.out, **campaign_options(args))
+    cells = write_map(args.out, result.rows)
+    print(map_table(cells))
+    print(misses(cells))
+    code = report(result)
+    return code if code else (0 if all(c["holds"] for c in cells) else 1)

@@ -1,0 +1,72 @@
+"""The robustness map of the defaults (``chop-drake load-map``): the
+verdict of a cell by hand, then the reduced map the suite runs (a load
+halved at zoh, tripled without adaptation, doubled with it), whose cells
+must hold, checked against a direct simulation of one of them."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from chop_drake.cli import main as cli_main
+from chop_drake.simulation import simulate
+from chop_drake.studies.campaign import load_map
+
+
+def _row(error, factor=1.5, adaptation="none", status="ok"):
+    return {"status": status, "window3_max_joint_error_rad": error,
+            "load_factor": factor, "adaptation": adaptation}
+
+
+@pytest.mark.parametrize("row, holds", [
+    (_row(1.9e-3), True),                       # x1.5: goal 2e-3
+    (_row(2.1e-3), False),
+    (_row(5e-2, factor=3.0), True),             # x3 nominal: bounded only
+    (_row(5e-2, factor=0.25), True),
+    (_row(1.1e-3, factor=4.0, adaptation="concurrent_learning"), True),
+    (_row(1.3e-3, factor=0.5, adaptation="concurrent_learning"), False),
+    (_row(1e-4, status="lost_tracking"), False),
+    (_row(1e-4, status="diverged"), False),
+])
+def test_cell_verdict(row, holds):
+    assert load_map.verdict(row)[0] is holds
+
+
+def test_a_command_outside_the_bounds_misses():
+    assert load_map.verdict(_row(1e-4), command_inside=False) == (
+        False, "command outside the bounds")
+    metrics = {"torque_bounds": {"lower": [-1.0, -2.0], "upper": [1.0, 2.0]},
+               "tau_cmd_min_per_joint": [-0.5, -2.5],
+               "tau_cmd_max_per_joint": [0.5, 1.0]}
+    assert load_map.command_inside_bounds(metrics) is False
+    metrics["tau_cmd_min_per_joint"] = [-0.5, -1.5]
+    assert load_map.command_inside_bounds(metrics) is True
+
+
+def test_reduced_map_holds(tmp_path):
+    out = tmp_path / "map"
+    code = cli_main(["load-map", "--reduced", "--out", str(out),
+                     "--workers", "1", "--quiet", "--no-logs"])
+    cells = json.loads((out / "load_map.json").read_text())
+    assert len(cells) == len(load_map.REDUCED)
+    bad = [c for c in cells if not c["holds"]]
+    assert not bad, bad
+    assert code == 0
+    assert all(c["status"] == "ok" and c["command_inside_bounds"]
+               for c in cells)
+    assert (out / "load_map.png").stat().st_size > 0
+    assert "Every cell holds" in (out / "load_map_misses.md").read_text()
+    assert "4 of 4 cells hold" in (out / "load_map.md").read_text()
+    # The halved load at zoh, simulated directly: the campaign's error
+    # from 10 s after the change is the log's.
+    arm, variant, adaptation, factor = load_map.REDUCED[0]
+    config = load_map.map_config(arm, variant, adaptation, factor, 12.0)
+    log = simulate(config).log
+    after = log["t"] >= 22.0
+    direct = np.abs(log["delta"][after] - log["delta_ref"][after]).max()
+    cell = next(c for c in cells if (c["arm"], c["variant"],
+                                     c["load_factor"]) == (arm, variant,
+                                                           factor))
+    assert math.isclose(cell["after_change_error_rad"], direct,
+                        rel_tol=1e-9)
