@@ -58,6 +58,8 @@ def test_reduced_map_holds(tmp_path):
     assert (out / "load_map.png").stat().st_size > 0
     assert "Every cell holds" in (out / "load_map_misses.md").read_text()
     assert "4 of 4 cells hold" in (out / "load_map.md").read_text()
+    damping = (out / "load_map_damping.md").read_text()
+    assert "| scorbot | zoh |" in damping and "planar2" not in damping
     # The halved load at zoh, simulated directly: the campaign's error
     # from 10 s after the change is the log's.
     arm, variant, adaptation, factor = load_map.REDUCED[0]

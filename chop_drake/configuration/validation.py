@@ -217,21 +217,16 @@ def _validate_choc(config, n):
             and 0.0 < c.sampled_damping < 1.0):
         _fail("choc.sampled_damping", c.sampled_damping,
               "must be in (0, 1): a damping ratio")
-    loads = c.sampled_design_loads
-    if not (isinstance(loads, list) and loads and all(
-            isinstance(f, (int, float)) and math.isfinite(f) and f > 0
-            for f in loads)):
-        _fail("choc.sampled_design_loads", loads,
-              "must be a non-empty list of load factors > 0")
+    if not c.sampled_design_loads:
+        _fail("choc.sampled_design_loads", [], "must name a load factor")
+    for i, f in enumerate(c.sampled_design_loads):
+        _positive(f"choc.sampled_design_loads[{i}]", f)
     if not (isinstance(c.learning_period, int) and c.learning_period >= 1):
         _fail("choc.learning_period", c.learning_period,
               "must be an integer >= 1 (samples between learner steps)")
-    if not (isinstance(c.learning_interval, (int, float))
-            and math.isfinite(c.learning_interval)
-            and c.learning_interval >= 0):
+    if not 0.0 <= c.learning_interval < math.inf:
         _fail("choc.learning_interval", c.learning_interval,
-              "must be a finite time >= 0 (s; 0: the learner at every "
-              "derivative evaluation)")
+              "must be a finite time >= 0 (s; 0: at every evaluation)")
     if c.learning_until is not None and not (
             math.isfinite(c.learning_until) and c.learning_until >= 0):
         _fail("choc.learning_until", c.learning_until,

@@ -49,6 +49,7 @@ STUDIES = {
     "drop-in": ("chop-drake drop-in", "drop_in.md"),
     "load-map": ("chop-drake load-map", "load_map.md"),
     "load-map-misses": ("chop-drake load-map", "load_map_misses.md"),
+    "load-map-damping": ("chop-drake load-map", "load_map_damping.md"),
 }
 # The reproduce runs of the paper scenario (choc_l2 has a scenario of its
 # own: Definition 2's block).

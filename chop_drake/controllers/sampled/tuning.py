@@ -21,6 +21,7 @@ from chop_drake.controllers.sampled.design import (
     analysis_velocity,
     design_observer_gains,
     design_poses,
+    loop_damping,
     theta_scale,
 )
 from chop_drake.controllers.sampled.design_cache import cached
@@ -29,22 +30,10 @@ from chop_drake.systems.arms.scorbot_urdf import models_dir
 from chop_drake.systems.reference import check_reference
 
 
-def tune_theta(make_law, model, period, poses, torque_limits, hardware,
-               target, loads=(1.0,)):
-    """The :class:`SampledDesign` of a sampled CHOC.
-
-    Args:
-        make_law: s -> the ChocLaw with Theta times s (learning off).
-        model: the nominal RobotModel.
-        period: the sample period T (s).
-        poses: the design poses (see ``sampled_design.design_poses``).
-        torque_limits: (lo, hi, chi1, chi2): the tau_a band and the clip.
-        hardware: the HardwareConfig (delay, compensation, observer,
-            finite differences).
-        target: the damping ratio to reach (``choc.sampled_damping``).
-        loads: the load factors of the plants on which to reach it
-            (``choc.sampled_design_loads``; 1: the nominal model).
-    """
+def controller_factory(make_law, model, period, torque_limits, hardware):
+    """s -> the DiscreteChoc that the sampled design analyses: the law of
+    Theta times s, at the linearized game's weights, with the hardware's
+    delay, compensation and observer (see :func:`tune_theta`)."""
     hw = hardware
     q_critic = make_law(1.0).q_critic
     gains = (design_observer_gains(model, q_critic, period,
@@ -66,10 +55,60 @@ def tune_theta(make_law, model, period, poses, torque_limits, hardware,
             delay_compensation=hw.delay_compensation, observer_gains=gains,
         )
 
+    return make_controller
+
+
+def _finite_difference(hw):
+    return hw.finite_difference_velocity and not hw.velocity_observer
+
+
+def tune_theta(make_law, model, period, poses, torque_limits, hardware,
+               target, loads=(1.0,)):
+    """The :class:`SampledDesign` of a sampled CHOC.
+
+    Args:
+        make_law: s -> the ChocLaw with Theta times s (learning off).
+        model: the nominal RobotModel.
+        period: the sample period T (s).
+        poses: the design poses (see ``sampled_design.design_poses``).
+        torque_limits: (lo, hi, chi1, chi2): the tau_a band and the clip.
+        hardware: the HardwareConfig (delay, compensation, observer,
+            finite differences).
+        target: the damping ratio to reach (``choc.sampled_damping``).
+        loads: the load factors of the plants on which to reach it
+            (``choc.sampled_design_loads``; 1: the nominal model).
+    """
+    make_controller = controller_factory(make_law, model, period,
+                                         torque_limits, hardware)
     plants = [model if f == 1.0 else model.scaled(f) for f in loads]
     return theta_scale(make_controller, plants, poses,
-                       hw.finite_difference_velocity and not
-                       hw.velocity_observer, analysis_velocity(model), target)
+                       _finite_difference(hardware),
+                       analysis_velocity(model), target)
+
+
+def _design_inputs(config, model, make_law):
+    """(law_with, poses, torque_limits) of a zoh CHOC config's design."""
+    c = config.choc
+
+    def law_with(s):
+        choc = dataclasses.replace(
+            c, theta=[s * x for x in c.theta], learning="off")
+        return make_law(dataclasses.replace(config, choc=choc), model,
+                        np.float64)
+
+    # One whole period of the reference, whatever the run's duration (the
+    # design must not depend on it); the run's own span if the rest of the
+    # period leaves the arm's reach or limits.
+    try:
+        _, qs = check_reference(config.trajectory, model, np.inf)
+    except ValueError:
+        _, qs = check_reference(config.trajectory, model, config.duration)
+    step = max(len(qs) // REFERENCE_SAMPLES, 1)
+    poses = design_poses(model, qs[::step], law_with(1.0).q_critic)
+    chi1 = np.asarray(config.chi1, float)
+    chi2 = np.asarray(config.chi2, float)
+    lo, hi = tau_a_band(chi1, chi2, c.nu1, c.nu2, c.tau_a_band)
+    return law_with, poses, (lo, hi, chi1, chi2)
 
 
 def design_for_config(config, model, make_law):
@@ -81,28 +120,10 @@ def design_for_config(config, model, make_law):
     key = repr((c, hw, T, config.robot, config.trajectory, config.plant,
                 config.chi1, config.chi2))
 
-    def law_with(s):
-        choc = dataclasses.replace(
-            c, theta=[s * x for x in c.theta], learning="off")
-        return make_law(dataclasses.replace(config, choc=choc), model,
-                        np.float64)
-
     def compute():
-        # One whole period of the reference, whatever the run's duration
-        # (the design must not depend on it); the run's own span if the
-        # rest of the period leaves the arm's reach or limits.
-        try:
-            _, qs = check_reference(config.trajectory, model, np.inf)
-        except ValueError:
-            _, qs = check_reference(config.trajectory, model,
-                                    config.duration)
-        step = max(len(qs) // REFERENCE_SAMPLES, 1)
-        poses = design_poses(model, qs[::step], law_with(1.0).q_critic)
-        chi1 = np.asarray(config.chi1, float)
-        chi2 = np.asarray(config.chi2, float)
-        lo, hi = tau_a_band(chi1, chi2, c.nu1, c.nu2, c.tau_a_band)
-        return tune_theta(law_with, model, T, poses, (lo, hi, chi1, chi2),
-                          hw, c.sampled_damping, c.sampled_design_loads)
+        law_with, poses, limits = _design_inputs(config, model, make_law)
+        return tune_theta(law_with, model, T, poses, limits, hw,
+                          c.sampled_damping, c.sampled_design_loads)
 
     files = list(models_dir().iterdir())
     if config.robot.urdf:
@@ -110,4 +131,20 @@ def design_for_config(config, model, make_law):
     return cached(key, compute, files)
 
 
-__all__ = ["design_for_config", "tune_theta"]
+def load_damping(config, model, make_law, factors):
+    """{factor: the smallest equivalent damping of the designed sampled
+    loop (:func:`design_for_config`) on the plant whose load is times
+    factor}, at the design's poses: < 0 where the loop is linearly
+    unstable on that plant."""
+    design = design_for_config(config, model, make_law)
+    law_with, _, limits = _design_inputs(config, model, make_law)
+    ctrl = controller_factory(law_with, model, config.sample_period, limits,
+                              config.hardware)(design.theta_scale)
+    velocity = analysis_velocity(model)
+    fd = _finite_difference(config.hardware)
+    return {float(f): loop_damping(ctrl, model.scaled(f), design.poses, fd,
+                                   velocity) for f in factors}
+
+
+__all__ = ["controller_factory", "design_for_config", "load_damping",
+           "tune_theta"]

@@ -17,6 +17,8 @@ rest), and each cell is judged by the goals of the defaults:
 
 Writes the campaign (results.csv, summary.md, runs/), ``load_map.md`` (the
 table), ``load_map_misses.md`` (the cells that miss, by name, and why),
+``load_map_damping.md`` (each zoh design's linearized loop damping on the
+plant of each load factor: where it is negative the cell cannot hold),
 ``load_map.json`` and ``load_map.png`` (the heat map: the error from 10 s
 after the change, per cell).
 """
@@ -180,6 +182,37 @@ def misses(cells):
                 f"{c['why']} |\n" for c in bad))
 
 
+def design_damping(cells, extra=""):
+    """Markdown: per arm and sampled variant, the smallest equivalent
+    damping of its designed sampled loop (linearized, at the design poses)
+    on the plant of each load factor: < 0 where the loop is unstable on
+    that plant, whatever the learner does."""
+    from chop_drake.controllers.sampled.tuning import (
+        design_for_config,
+        load_damping,
+    )
+    from chop_drake.diagram import make_law
+    from chop_drake.systems.arms.registry import make_model
+
+    factors = sorted({c["load_factor"] for c in cells} | {1.0})
+    pairs = list(dict.fromkeys((c["arm"], c["variant"]) for c in cells
+                               if c["variant"] != "continuous"))
+    lines = ["| arm | variant | Theta scale | "
+             + " | ".join(f"x{f:g}" for f in factors) + " |",
+             "|---|---|---" + "|---" * len(factors) + "|"]
+    for arm, variant in pairs:
+        config = map_config(arm, variant, "none", 1.0, CHANGE_TIMES[0],
+                            extra)
+        model = make_model(config.robot)
+        if config.choc.sampled_design != "damping":
+            continue
+        scale = design_for_config(config, model, make_law).theta_scale
+        zeta = load_damping(config, model, make_law, factors)
+        lines.append(f"| {arm} | {variant} | {scale:.3f} | " + " | ".join(
+            f"{zeta[f]:+.2f}" for f in factors) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def plot_map(cells, path):
     """The heat map: one panel per arm, rows (variant, adaptation),
     columns (factor, change time); the color is the error from 10 s after
@@ -222,9 +255,10 @@ def plot_map(cells, path):
     fig.savefig(path, dpi=110, bbox_inches="tight")
 
 
-def write_map(out, rows):
-    """load_map.md, load_map.json and load_map.png from the campaign's
-    rows; returns the cells."""
+def write_map(out, rows, extra=""):
+    """load_map.md, load_map_misses.md, load_map_damping.md,
+    load_map.json and load_map.png from the campaign's rows; returns the
+    cells."""
     out = Path(out)
     cells = load_cells(out, rows)
     plot_map(cells, out / "load_map.png")
@@ -236,6 +270,11 @@ def write_map(out, rows):
         f"{map_table(cells)}"))
     atomic_write(out / "load_map_misses.md",
                  f"# The cells that miss\n\n{misses(cells)}")
+    atomic_write(out / "load_map_damping.md", (
+        "# The sampled loop's damping by load\n\nThe smallest equivalent "
+        "damping ratio of each zoh design's linearized loop on the plant "
+        "of each load factor (< 0: unstable).\n\n"
+        + design_damping(cells, extra)))
     atomic_write(out / "load_map.json", json.dumps(
         [{k: c[k] for k in (*FIELDS, "status", "after_change_error_rad",
                             "holds", "why", "command_inside_bounds")}
@@ -264,7 +303,7 @@ def main(args):
             change_times=tuple(args.change_times or CHANGE_TIMES),
             extra=args.extra or "")
     result = run_campaign(design, args.out, **campaign_options(args))
-    cells = write_map(args.out, result.rows)
+    cells = write_map(args.out, result.rows, args.extra or "")
     print(map_table(cells))
     print(misses(cells))
     code = report(result)
