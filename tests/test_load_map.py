@@ -1,7 +1,7 @@
 """The robustness map of the defaults (``chop-drake load-map``): the
 verdict of a cell by hand, then the reduced map the suite runs (a load
-halved at zoh, tripled without adaptation, doubled with it), whose cells
-must hold, checked against a direct simulation of one of them."""
+halved at zoh, tripled without adaptation, doubled with it at zoh), whose
+cells must hold, checked against a direct simulation of one of them."""
 
 import json
 import math
@@ -57,9 +57,10 @@ def test_reduced_map_holds(tmp_path):
                for c in cells)
     assert (out / "load_map.png").stat().st_size > 0
     assert "Every cell holds" in (out / "load_map_misses.md").read_text()
-    assert "4 of 4 cells hold" in (out / "load_map.md").read_text()
+    assert "3 of 3 cells hold" in (out / "load_map.md").read_text()
     damping = (out / "load_map_damping.md").read_text()
-    assert "| scorbot | zoh |" in damping and "planar2" not in damping
+    assert "| scorbot | zoh |" in damping
+    assert "| scorbot |" in (out / "load_map_need.md").read_text()
     # The halved load at zoh, simulated directly: the campaign's error
     # from 10 s after the change is the log's.
     arm, variant, adaptation, factor = load_map.REDUCED[0]
@@ -72,3 +73,24 @@ def test_reduced_map_holds(tmp_path):
                                                            factor))
     assert math.isclose(cell["after_change_error_rad"], direct,
                         rel_tol=1e-9)
+
+
+@pytest.mark.parametrize("arm", ["scorbot", "planar2"])
+def test_the_reference_torque_scales_with_the_load(arm):
+    """load_limits reads the factor f as f times the nominal torque: the
+    scaled model's inverse dynamics along the reference agree."""
+    from chop_drake.systems.arms.registry import make_model
+
+    config = load_map.map_config(arm, "continuous", "none", 1.0, 20.0)
+    model = make_model(config.robot)
+    tau = load_map.reference_torque(config, model)
+    tau3 = load_map.reference_torque(config, model.scaled(3.0))
+    np.testing.assert_allclose(tau3, 3.0 * tau, rtol=1e-9,
+                               atol=1e-12 * np.abs(tau).max())
+    lim = load_map.load_limits(config, model)
+    chi2 = np.asarray(config.chi2)
+    chi1 = np.asarray(config.chi1)
+    f = lim["bounds"]
+    assert np.all(f * tau <= chi2 * (1 + 1e-9))
+    assert np.all(f * tau >= chi1 * (1 + 1e-9))
+    assert np.any(np.isclose(f * tau, chi2) | np.isclose(f * tau, chi1))

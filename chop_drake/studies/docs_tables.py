@@ -50,6 +50,7 @@ STUDIES = {
     "load-map": ("chop-drake load-map", "load_map.md"),
     "load-map-misses": ("chop-drake load-map", "load_map_misses.md"),
     "load-map-damping": ("chop-drake load-map", "load_map_damping.md"),
+    "load-map-need": ("chop-drake load-map", "load_map_need.md"),
 }
 # The reproduce runs of the paper scenario (choc_l2 has a scenario of its
 # own: Definition 2's block).

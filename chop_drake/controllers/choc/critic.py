@@ -51,14 +51,14 @@ class ChocCritic(LeafSystem):
     critic re-learns when they move.
 
     ``learning_interval`` T_L > 0 (the config's; 0 by default): the
-    learner runs in a periodic event every T_L
-    seconds (from t = 0) at the current state and weights, and its w_dot
-    is held until the next event (a discrete-state group with the
-    learner's residual); the weights stay continuous state, integrating the
-    held rate. The law's evaluation at each derivative then leaves the
-    learner out: on 7 joints the learner costs about 40 times the rest of
-    the law (``chop-drake bench``). T_L = 0: the learner at every
-    derivative evaluation, the ODE of eq 39.
+    learner runs in a periodic event every T_L seconds (from t = 0) at the
+    current state and weights, and its w_dot is held until the next event
+    (a discrete-state group with the learner's residual); the weights stay
+    continuous state, integrating the held rate. The law's evaluation at
+    each derivative then leaves the learner out (on 7 joints the learner
+    costs about 40 times the rest of the law, ``chop-drake bench``), and
+    with ``psi_star_dot`` on, d/dt psi* leaves out the weights' rate. T_L
+    = 0: the learner at every derivative evaluation, the ODE of eq 39.
     """
 
     def __init__(self, law, initial_weights, num_parameters=0):

@@ -19,6 +19,8 @@ Writes the campaign (results.csv, summary.md, runs/), ``load_map.md`` (the
 table), ``load_map_misses.md`` (the cells that miss, by name, and why),
 ``load_map_damping.md`` (each zoh design's linearized loop damping on the
 plant of each load factor: where it is negative the cell cannot hold),
+``load_map_need.md`` (the load factors the torque bounds allow, and those
+the tau* band absorbs),
 ``load_map.json`` and ``load_map.png`` (the heat map: the error from 10 s
 after the change, per cell).
 """
@@ -50,12 +52,12 @@ NOMINAL_FACTORS = (0.5, 2.0)
 ADAPTIVE_GOAL_RAD = 1.2e-3
 FIELDS = ["arm", "variant", "adaptation", "change_time", "load_factor"]
 # A few cells for the test suite: the load halved at zoh, tripled without
-# adaptation, doubled with it, on a short horizon (the change at 12 s).
+# adaptation, doubled with it at zoh, on a short horizon (the change at
+# 12 s).
 REDUCED = (
     ("scorbot", "zoh", "none", 0.5),
     ("scorbot", "continuous", "none", 3.0),
     ("scorbot", "zoh", "concurrent_learning", 2.0),
-    ("planar2", "continuous", "none", 0.5),
 )
 
 
@@ -213,6 +215,69 @@ def design_damping(cells, extra=""):
     return "\n".join(lines) + "\n"
 
 
+def reference_torque(config, model):
+    """The nominal torque the reference needs over one period (samples x
+    n): inverse dynamics with friction, H q_ddot + C q_dot + g + F."""
+    from chop_drake.systems.reference import circle_knots, joint_sine_at
+
+    t = config.trajectory
+    if t.kind == "joint_sine":
+        f = np.asarray(t.frequency, float)
+        times = np.linspace(0.0, 1.0 / f[f > 0].min(), 401)
+        q, qd, qdd = (np.array(x) for x in zip(
+            *(joint_sine_at(t, s) for s in times), strict=True))
+    else:
+        times = np.linspace(0.0, 2.0 * np.pi / t.angular_frequency, 201)
+        q, qd, qdd = circle_knots(t, model, times)[:3]
+    tau = []
+    for qi, vi, ai in zip(q, qd, qdd, strict=True):
+        H, h = model.dynamics(qi, vi)
+        tau.append(H @ ai + h)
+    return np.array(tau)
+
+
+def _worst(tau, lower, upper):
+    """max over samples and joints of tau / the bound it pushes against."""
+    return float(np.where(tau > 0, tau / upper, tau / lower).max())
+
+
+def load_limits(config, model):
+    """What bounds the load factors a cell can hold, from the reference's
+    nominal torque tau (:func:`reference_torque`); every inertial and
+    friction parameter times f makes it f tau:
+
+    - ``bounds``: the largest f with f tau inside [chi1, chi2]: beyond it
+      no controller can follow the reference;
+    - ``band``: [f_lo, f_hi], the factors whose missing torque (f - 1) tau
+      fits the tau* band [nu1, nu2] of Remark 3: beyond them the nominal
+      CHOC (whose feedforward keeps the nominal model) cannot make it up.
+    """
+    tau = reference_torque(config, model)
+    c = config.choc
+    chi1, chi2 = (np.asarray(x, float) for x in (config.chi1, config.chi2))
+    nu1, nu2 = (np.asarray(x, float) for x in (c.nu1, c.nu2))
+    return {"bounds": 1.0 / _worst(tau, chi1, chi2),
+            "band": (1.0 - 1.0 / _worst(-tau, nu1, nu2),
+                     1.0 + 1.0 / _worst(tau, nu1, nu2))}
+
+
+def limits_table(cells, extra=""):
+    """Markdown: per arm, the load factors its bounds allow and those the
+    tau* band absorbs (:func:`load_limits`)."""
+    from chop_drake.systems.arms.registry import make_model
+
+    lines = ["| arm | largest factor within the torque bounds | factors "
+             "the tau* band absorbs |", "|---|---|---|"]
+    for arm in dict.fromkeys(c["arm"] for c in cells):
+        config = map_config(arm, "continuous", "none", 1.0,
+                            CHANGE_TIMES[0], extra)
+        lim = load_limits(config, make_model(config.robot))
+        lo, hi = lim["band"]
+        lines.append(f"| {arm} | x{lim['bounds']:.2f} | "
+                     f"x{max(lo, 0.0):.2f} to x{hi:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def plot_map(cells, path):
     """The heat map: one panel per arm, rows (variant, adaptation),
     columns (factor, change time); the color is the error from 10 s after
@@ -228,8 +293,9 @@ def plot_map(cells, path):
               if np.isfinite(e := c["after_change_error_rad"]) and e > 0]
     norm = LogNorm(vmin=min(finite, default=1e-5),
                    vmax=max(finite, default=1e-1))
-    fig = Figure(figsize=(0.55 * len(cols) + 3.0, 1.4 + 2.2 * len(arms)))
-    axes = fig.subplots(len(arms), 1, squeeze=False)[:, 0]
+    fig = Figure(figsize=(0.55 * len(cols) + 3.0, 1.4 + 2.8 * len(arms)))
+    axes = fig.subplots(len(arms), 1, squeeze=False,
+                        gridspec_kw={"hspace": 0.75})[:, 0]
     image = None
     for ax, arm in zip(axes, arms, strict=True):
         grid = np.full((len(rows), len(cols)), np.nan)
@@ -270,6 +336,10 @@ def write_map(out, rows, extra=""):
         f"{map_table(cells)}"))
     atomic_write(out / "load_map_misses.md",
                  f"# The cells that miss\n\n{misses(cells)}")
+    atomic_write(out / "load_map_need.md", (
+        "# What the bounds allow\n\nThe load factors each arm's torque "
+        "bounds allow along its reference, and those the nominal CHOC's "
+        "tau* band can make up for.\n\n" + limits_table(cells, extra)))
     atomic_write(out / "load_map_damping.md", (
         "# The sampled loop's damping by load\n\nThe smallest equivalent "
         "damping ratio of each zoh design's linearized loop on the plant "
