@@ -94,3 +94,15 @@ def test_the_reference_torque_scales_with_the_load(arm):
     assert np.all(f * tau <= chi2 * (1 + 1e-9))
     assert np.all(f * tau >= chi1 * (1 + 1e-9))
     assert np.any(np.isclose(f * tau, chi2) | np.isclose(f * tau, chi1))
+
+
+def test_factor_table_by_hand():
+    from chop_drake.studies.campaign.results import factor_table
+
+    rows = [{"arm": "a", "x": 0.5, "load_factor": 2.0, "e": "1"},
+            {"arm": "a", "x": 0.5, "load_factor": 0.5, "e": "2"},
+            {"arm": "b", "x": 1.0, "load_factor": 2.0, "e": "3"}]
+    assert factor_table(rows, ("arm", "x"), ("arm", "x (s)"),
+                        lambda r: r["e"]) == (
+        "| arm | x (s) | x0.5 | x2 |\n|---|---|---|---|\n"
+        "| a | 0.5 | 2 | 1 |\n| b | 1 | - | 3 |\n")

@@ -34,6 +34,7 @@ import numpy as np
 from chop_drake.analysis.metrics import inside_bounds
 from chop_drake.atomic import atomic_write
 from chop_drake.configuration import ConfigError, load_config
+from chop_drake.studies.campaign.results import factor_table
 
 ARMS = ("scorbot", "planar2", "puma560")
 VARIANTS = {
@@ -154,22 +155,15 @@ def load_cells(out, rows):
 def map_table(cells):
     """Markdown: per arm, a row per (variant, adaptation, change time), a
     column per factor; a cell that misses is marked ✗."""
-    factors = sorted({c["load_factor"] for c in cells})
-    lines = ["| arm | variant | adaptation | change (s) | "
-             + " | ".join(f"x{f:g}" for f in factors) + " |",
-             "|---|---|---|---" + "|---" * len(factors) + "|"]
-    table = {}
-    for c in cells:
+
+    def text(c):
         e = c["after_change_error_rad"]
-        text = c["status"] if not np.isfinite(e) else f"{e:.1e}"
-        if not c["holds"]:
-            text += " ✗"
-        key = (c["arm"], c["variant"], c["adaptation"], c["change_time"])
-        table.setdefault(key, {})[c["load_factor"]] = text
-    for (a, v, k, tc), by_f in table.items():
-        lines.append(f"| {a} | {v} | {k} | {tc:g} | "
-                     + " | ".join(by_f.get(f, "-") for f in factors) + " |")
-    return "\n".join(lines) + "\n"
+        return (c["status"] if not np.isfinite(e) else f"{e:.1e}") + (
+            "" if c["holds"] else " ✗")
+
+    return factor_table(cells, ("arm", "variant", "adaptation",
+                                "change_time"),
+                        ("arm", "variant", "adaptation", "change (s)"), text)
 
 
 def misses(cells):

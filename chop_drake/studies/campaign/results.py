@@ -148,3 +148,23 @@ def read_results(path):
     """results.csv as a list of dicts of strings (for tests and tools)."""
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def factor_table(rows, keys, headers, text):
+    """Markdown: a row per distinct value of the fields ``keys`` (their
+    columns ``headers``), a column per load factor (``load_factor``), each
+    cell ``text(row)`` ("-" where no run has that pair)."""
+    factors = sorted({r["load_factor"] for r in rows})
+    lines = ["| " + " | ".join(headers) + " | "
+             + " | ".join(f"x{f:g}" for f in factors) + " |",
+             "|" + "---|" * (len(headers) + len(factors))]
+    table = {}
+    for r in rows:
+        table.setdefault(tuple(r[k] for k in keys), {})[r["load_factor"]] = (
+            text(r))
+    for key, by_f in table.items():
+        lines.append("| " + " | ".join(
+            f"{x:g}" if isinstance(x, float) else str(x) for x in key)
+            + " | " + " | ".join(by_f.get(f, "-") for f in factors) + " |")
+    return "\n".join(lines) + "\n"
+

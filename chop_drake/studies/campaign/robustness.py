@@ -24,6 +24,7 @@ import numpy as np
 
 from chop_drake.atomic import atomic_write
 from chop_drake.configuration import load_config
+from chop_drake.studies.campaign.results import factor_table
 
 LOAD_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 DISTURBANCE_STD_NM = (0.0, 0.01, 0.03, 0.1)
@@ -122,22 +123,14 @@ def plot_robustness(rows, path):
 
 def robustness_table(rows):
     """Markdown: after-change error per controller and cell."""
-    factors = sorted({r["load_factor"] for r in rows})
-    lines = ["| controller | disturbance std (N*m) | "
-             + " | ".join(f"x{f:g}" for f in factors) + " |",
-             "|---|---" + "|---" * len(factors) + "|"]
-    cells = {}
-    for r in rows:
+
+    def text(r):
         e = after_change_error(r)
-        text = r["status"] if not np.isfinite(e) else f"{e:.2e}"
-        if r["claims_met"]:
-            text += " ✓"
-        key = (r["controller"], r["disturbance_std_Nm"])
-        cells.setdefault(key, {})[r["load_factor"]] = text
-    for (c, s), by_f in cells.items():
-        lines.append(f"| {c} | {s:g} | "
-                     + " | ".join(by_f.get(f, "-") for f in factors) + " |")
-    return "\n".join(lines) + "\n"
+        return (r["status"] if not np.isfinite(e) else f"{e:.2e}") + (
+            " ✓" if r["claims_met"] else "")
+
+    return factor_table(rows, ("controller", "disturbance_std_Nm"),
+                        ("controller", "disturbance std (N*m)"), text)
 
 
 def main(args):
