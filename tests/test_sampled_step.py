@@ -299,4 +299,37 @@ def test_the_step_kernel_knows_every_option():
         # design scales Theta before the law is made, the schedule is the
         # kernel's (HF_EVERY, HF_UNTIL, HF_FREEZE).
         "extrapolation_states", "sampled_design", "sampled_damping",
-        "learning_period", "learning_until", "learning_freeze_residual"}
+        "sampled_design_loads",
+        "learning_period", "learning_until", "learning_freeze_residual",
+        # The continuous critic's schedule: validation refuses it at zoh.
+        "learning_interval"}
+
+
+def test_single_precision_clip_stays_inside_the_bounds():
+    """float32(-0.8) is below -0.8: the float32 step's clip is rounded
+    inward (the nearest float32 inside each bound), the float64 one kept
+    exactly."""
+    from chop_drake.controllers.limits.saturation import inward
+    from chop_drake.controllers.sampled import step_kernel as sk
+    from chop_drake.diagram import build_diagram
+
+    assert float(np.float32(-0.8)) < -0.8
+    lo = inward(np.array([-0.8, 97.6]), np.float32, np.inf)
+    hi = inward(np.array([0.9, 97.6]), np.float32, -np.inf)
+    assert np.all(lo >= [-0.8, 97.6]) and np.all(hi <= [0.9, 97.6])
+    assert np.all(lo.astype(np.float32) == lo)
+    assert np.all(np.abs(lo - [-0.8, 97.6]) <= np.spacing(
+        np.float32([0.8, 97.6])))
+    np.testing.assert_array_equal(inward(np.array([-0.8]), np.float64,
+                                         np.inf), [-0.8])
+    for preset, dtype in (("stm32", np.float32), ("none", np.float64)):
+        h = build_diagram(load_config(data=(
+            f"variant: zoh\nhardware: {{preset: {preset}}}\nduration: 1")))
+        step = h.controller.systems["critic"].sampled_step
+        table = step.constants[-2]
+        assert table.dtype == dtype
+        n, b = 3, sk.H_BLOCKS
+        chi1 = table[b + sk.B_CHI1 * n:b + (sk.B_CHI1 + 1) * n]
+        chi2 = table[b + sk.B_CHI2 * n:b + (sk.B_CHI2 + 1) * n]
+        assert np.all(chi1.astype(float) >= -0.8)
+        assert np.all(chi2.astype(float) <= 0.9)

@@ -48,3 +48,12 @@ def add_choc_torque_path(builder, tau_a_port, tau_star_port, lower, upper):
     builder.Connect(band.get_output_port(0), adder.get_input_port(0))
     builder.Connect(tau_star_port, adder.get_input_port(1))
     return adder.get_output_port(0)
+
+
+def inward(x, dtype, toward):
+    """x (float64) as the nearest value of ``dtype`` on the side of
+    ``toward`` (+inf: not below x; -inf: not above x), as float64."""
+    y = np.asarray(x, dtype=dtype)
+    y = np.where((y < x) if toward > 0 else (y > x),
+                 np.nextafter(y, np.asarray(toward, dtype=dtype)), y)
+    return y.astype(float)

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from chop_drake.controllers.limits.saturation import tau_a_band
+from chop_drake.controllers.limits.saturation import inward, tau_a_band
 from chop_drake.controllers.sampled import step_kernel as sk
 from chop_drake.controllers.sampled.step_general import general_step
 from chop_drake.systems.arms.scorbot import ScorbotModel
@@ -196,8 +196,12 @@ class SampledStep:
         table[sk.H_TLEARN] = c.learning_period * self.period
         table[sk.H_UNTIL] = learning_stop(c.learning_until, self.period)
         table[sk.H_FREEZE] = c.learning_freeze_residual or 0.0
-        for unit, values in ((sk.B_LO, lo), (sk.B_HI, hi), (sk.B_CHI1, chi1),
-                             (sk.B_CHI2, chi2),
+        # The clip in the step's precision, rounded inward: float32(-0.8)
+        # is below -0.8, and a clip there would leave the bound.
+        clip1, clip2 = (inward(x, dt, toward) for x, toward in (
+            (chi1, np.inf), (chi2, -np.inf)))
+        for unit, values in ((sk.B_LO, lo), (sk.B_HI, hi), (sk.B_CHI1, clip1),
+                             (sk.B_CHI2, clip2),
                              (sk.B_DUTY, levels / (chi2 - chi1))):
             table[sk.H_BLOCKS + unit * n:sk.H_BLOCKS + (unit + 1) * n] = values
         flags = np.zeros(sk.HF_SIZE, dtype=np.int64)
