@@ -28,6 +28,7 @@ def _row(error, factor=1.5, adaptation="none", status="ok"):
     (_row(1.3e-3, factor=0.5, adaptation="concurrent_learning"), False),
     (_row(1e-4, status="lost_tracking"), False),
     (_row(1e-4, status="diverged"), False),
+    (_row(None), False),                        # the run ended too early
 ])
 def test_cell_verdict(row, holds):
     assert load_map.verdict(row)[0] is holds

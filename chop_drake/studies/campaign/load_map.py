@@ -116,6 +116,8 @@ def goal(row):
 def verdict(row, command_inside=True):
     """(holds, why) of one cell."""
     e = after_change_error(row)
+    if math.isnan(e):
+        return False, "no samples from 10 s after the change"
     if not np.isfinite(e):
         return False, row["status"]
     if not command_inside:
