@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from chop_drake.analysis.metrics import run_command_inside
 from chop_drake.cli import main as cli_main
 from chop_drake.simulation import simulate
 from chop_drake.studies.campaign import load_map
@@ -40,9 +41,9 @@ def test_a_command_outside_the_bounds_misses():
     metrics = {"torque_bounds": {"lower": [-1.0, -2.0], "upper": [1.0, 2.0]},
                "tau_cmd_min_per_joint": [-0.5, -2.5],
                "tau_cmd_max_per_joint": [0.5, 1.0]}
-    assert load_map.command_inside_bounds(metrics) is False
+    assert run_command_inside(metrics) is False
     metrics["tau_cmd_min_per_joint"] = [-0.5, -1.5]
-    assert load_map.command_inside_bounds(metrics) is True
+    assert run_command_inside(metrics) is True
 
 
 def test_reduced_map_holds(tmp_path):

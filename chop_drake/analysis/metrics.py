@@ -194,6 +194,18 @@ def command_inside(tau_cmd, chi1, chi2):
     return inside_bounds(tau_cmd.min(axis=0), tau_cmd.max(axis=0), chi1, chi2)
 
 
+def run_command_inside(metrics):
+    """From a run's metrics (metrics.json): whether its command before the
+    clip (tau_cmd) stayed inside its torque_bounds in every sample; None
+    when the metrics have no command or no bounds."""
+    bounds = metrics.get("torque_bounds")
+    if bounds is None or "tau_cmd_min_per_joint" not in metrics:
+        return None
+    return inside_bounds(metrics["tau_cmd_min_per_joint"],
+                         metrics["tau_cmd_max_per_joint"], bounds["lower"],
+                         bounds["upper"])
+
+
 # The paper's claims (Section IV-A): the max joint error (rad) over the
 # three metric windows (10-60, 60-70, 70-120 s; by position for windows
 # given in the config), and the workspace error (m, x y z) over the first.
@@ -254,7 +266,7 @@ def claims_check(metrics, nu1, nu2, chi1, chi2):
                  f"{_bounds(chi2)}] N*m (before the actuator clip)",
         "value": [metrics["tau_cmd_min"], metrics["tau_cmd_max"]],
         "pass": inside_bounds(metrics["tau_cmd_min_per_joint"],
-                        metrics["tau_cmd_max_per_joint"], chi1, chi2),
+                              metrics["tau_cmd_max_per_joint"], chi1, chi2),
     })
     if "tau_star_min" in metrics:
         rows.append({

@@ -63,23 +63,15 @@ def arms_design(arms=ARMS, scenarios=None, controllers=None):
     return design_from_configs(FIELDS, entries, {"study": "arms"})
 
 
-def command_inside(config, result):
-    """Run on the worker: whether the commanded torque stayed inside the
-    bounds (before the physical clip)."""
-    return {"command_inside_bounds": metrics.command_inside(
-        result.log["tau_cmd"], config.chi1, config.chi2)}
-
-
 def arms_table(rows, out):
     lines = ["| arm | scenario | controller | 10-60 s | 60-70 s | 70-120 s "
              "| after 10 s <= 1.2e-3 | command inside bounds | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         path = Path(out) / "runs" / r["run"] / "metrics.json"
-        inside = "-"
-        if path.is_file():
-            value = json.loads(path.read_text()).get("command_inside_bounds")
-            inside = "-" if value is None else ("yes" if value else "no")
+        value = metrics.run_command_inside(
+            json.loads(path.read_text())) if path.is_file() else None
+        inside = "-" if value is None else ("yes" if value else "no")
         errs = [r.get(f"window{k}_max_joint_error_rad") for k in (1, 2, 3)]
         ok = r["status"] == "ok" and all(e is not None and e <= 1.2e-3
                                          for e in errs)
@@ -97,7 +89,7 @@ def main(args):
     from chop_drake.studies.campaign.cli import campaign_options, report
     from chop_drake.studies.campaign.engine import run_campaign
 
-    result = run_campaign(arms_design(), args.out, extra=command_inside,
+    result = run_campaign(arms_design(), args.out,
                           **campaign_options(args))
     table = arms_table(result.rows, args.out)
     atomic_write(Path(args.out) / "arms.md",

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chop_drake.analysis.metrics import inside_bounds
+from chop_drake.analysis.metrics import run_command_inside
 from chop_drake.atomic import atomic_write
 from chop_drake.configuration import ConfigError, load_config
 from chop_drake.studies.campaign.results import factor_table
@@ -128,24 +128,13 @@ def verdict(row, command_inside=True):
     return True, ""
 
 
-def command_inside_bounds(metrics):
-    """Whether the run's command before the final clip (tau_cmd) stayed
-    inside its torque bounds in every sample (its metrics.json)."""
-    bounds = metrics.get("torque_bounds")
-    if bounds is None or "tau_cmd_min_per_joint" not in metrics:
-        return None
-    return inside_bounds(metrics["tau_cmd_min_per_joint"],
-                   metrics["tau_cmd_max_per_joint"], bounds["lower"],
-                   bounds["upper"])
-
-
 def load_cells(out, rows):
     """Each row with its verdict and the command check, read from its
     run's ``runs/<run>/metrics.json`` (None when the run wrote none)."""
     cells = []
     for r in rows:
         path = Path(out) / "runs" / str(r["run"]) / "metrics.json"
-        inside = command_inside_bounds(json.loads(path.read_text())) if (
+        inside = run_command_inside(json.loads(path.read_text())) if (
             path.exists()) else None
         holds, why = verdict(r, inside is not False)
         cells.append(r | {"after_change_error_rad": after_change_error(r),
