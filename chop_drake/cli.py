@@ -26,8 +26,9 @@
 
 Exit codes: 0 ok; 1 the run stopped early (diverged, integrator failure)
 or lost tracking (status lost_tracking: a joint error beyond
-``max_tracking_error`` from ``settling_time``, else 10 s, on; one line on
-stderr names the joint and the time); 2 bad input (config, arguments,
+``max_tracking_error`` from ``settling_time``, else 10 s, on, or beyond
+its initial error + ``max_tracking_error`` before; one line on stderr
+names the joint and the time); 2 bad input (config, arguments,
 output folder); 130 interrupted. A run that stops early (1, 130) still
 writes its results: they are the complete record of the run up to
 ``t_stop``.
@@ -177,11 +178,15 @@ def cmd_animate(args):
 def _print_summary(metrics):
     print(f"status: {metrics['status']}  t_stop: {metrics['t_stop']:.3f} s  "
           f"wall: {metrics['wall_time_s']:.2f} s")
-    lost = (metrics.get("tracking") or {}).get("lost")
+    tracking = metrics.get("tracking") or {}
+    lost = tracking.get("lost")
     if lost is not None:
         name = f" ({lost['name']})" if lost["name"] else ""
         print(f"  lost tracking: joint {lost['joint']}{name}, "
               f"{lost['error_rad']:.4g} rad at t = {lost['time_s']:.4f} s")
+    elif tracking and tracking.get("judged_from_s") is None:
+        print("  verdict: the start bound only (initial error + "
+              "max_tracking_error); the run ended before settling_time")
     for w in metrics["windows"]:
         err = w["max_abs_joint_error_rad"]
         if err is None:

@@ -1,13 +1,21 @@
 """The tracking verdict of a run: status ``lost_tracking``.
 
 A run loses tracking at the first time t at which a joint's error
-|delta - delta_ref| exceeds ``config.max_tracking_error``, from the
-verdict's start on (:func:`~chop_drake.analysis.windows.verdict_start`:
-``settling_time`` when the config sets it, else 10 s; a run that ends
-before it is not judged, and says so with ``judged_from_s: null``).
-:class:`TrackingVerdict` checks after every integrator step (the
-simulation's monitor calls it), so ``stop_on_lost_tracking`` can end the
-run there.
+e_i = |delta_i - delta_ref_i| leaves its bound:
+
+- from the verdict's start on
+  (:func:`~chop_drake.analysis.windows.verdict_start`: ``settling_time``
+  when the config sets it, else 10 s), the settled bound
+  e_i <= ``config.max_tracking_error``;
+- before it, during the start's transient, the start bound
+  e_i <= e_i(0) + ``max_tracking_error``: the transient may take its time
+  to close the initial error, but a joint thrown farther from its
+  reference than it started (a whole turn of the shoulder from a 0.01 rad
+  start) is lost there and then, even in a run too short to be settled.
+
+:class:`TrackingVerdict` checks at the start and after every integrator
+step (the simulation's monitor calls it), so ``stop_on_lost_tracking`` can
+end the run there.
 """
 
 import numpy as np
@@ -15,11 +23,13 @@ import numpy as np
 from chop_drake.analysis.windows import verdict_start
 
 DEFINITION = (
-    "lost: the first time t >= judged_from_s at which some joint's "
-    "|delta - delta_ref| > max_tracking_error_rad (checked after every "
-    "integrator step; the joint with the largest error at that step). "
+    "lost: the first time t at which some joint's e = |delta - delta_ref| "
+    "leaves its bound: from judged_from_s on, e > max_tracking_error_rad; "
+    "before it (the start bound), e > initial_error_rad + "
+    "max_tracking_error_rad (checked at the start and after every "
+    "integrator step; the joint farthest beyond its bound at that step). "
     "judged_from_s: the config's settling_time, else 10 s; null: the run "
-    "ended before it (not judged)"
+    "ended before it (only the start bound was checked)"
 )
 
 
@@ -41,30 +51,39 @@ class TrackingVerdict:
         self._contexts = None
         self.judged = False
         self.lost = None
+        self.initial = None
 
     def check(self, root_context, t):
-        """True at the step where tracking is lost (once)."""
-        if self.lost is not None or t < self.start:
+        """True at the step where tracking is lost (once). The first call
+        (the simulator's Initialize) records the initial error."""
+        if self.lost is not None:
             return False
-        self.judged = True
         if self._contexts is None:
             self._contexts = tuple(s.GetMyContextFromRoot(root_context)
                                    for s in self._systems)
         plant, trajectory = self._contexts
         error = np.abs(self._state.Eval(plant)[:self._n]
                        - self._reference.Eval(trajectory))
+        if self.initial is None:
+            self.initial = error.copy()
+        settled = t >= self.start
+        self.judged = self.judged or settled
+        bound = (np.full(self._n, self.threshold) if settled
+                 else self.initial + self.threshold)
         # The common case in one comparison; a NaN error fails it and
         # counts as beyond the bound.
-        if error.max() <= self.threshold:
+        if np.all(error <= bound):
             return False
-        beyond = ~(error <= self.threshold)
-        joint = int(np.argmax(np.where(beyond, np.nan_to_num(
-            error, nan=np.inf), -1.0)))
+        excess = np.where(error <= bound, -np.inf,
+                          np.nan_to_num(error - bound, nan=np.inf))
+        joint = int(np.argmax(excess))
         self.lost = {
             "joint": joint,
             "name": self.names[joint] if joint < len(self.names) else None,
             "time_s": float(t),
             "error_rad": float(error[joint]),
+            "bound_rad": float(bound[joint]),
+            "phase": "settled" if settled else "start",
         }
         return True
 
@@ -75,10 +94,17 @@ class TrackingVerdict:
             return ""
         lost = self.lost
         name = f" ({lost['name']})" if lost["name"] else ""
+        if lost["phase"] == "settled":
+            bound = f"max_tracking_error = {self.threshold:g} rad"
+        else:
+            e0 = lost["bound_rad"] - self.threshold
+            bound = (f"its initial error {e0:.4g} + max_tracking_error "
+                     f"{self.threshold:g} = {lost['bound_rad']:.4g} rad "
+                     f"(the start bound, before t = {self.start:g} s)")
         return (
             f"lost tracking: joint {lost['joint']}{name} |delta - "
-            f"delta_ref| = {lost['error_rad']:.4g} rad > max_tracking_error "
-            f"= {self.threshold:g} rad at t = {lost['time_s']:.4f} s"
+            f"delta_ref| = {lost['error_rad']:.4g} rad > {bound} at "
+            f"t = {lost['time_s']:.4f} s"
             + ("; the run stopped there (stop_on_lost_tracking)"
                if self.stop else "")
         )
@@ -88,6 +114,8 @@ class TrackingVerdict:
         return {
             "max_tracking_error_rad": self.threshold,
             "judged_from_s": self.start if self.judged else None,
+            "initial_error_rad": (None if self.initial is None
+                                  else self.initial.tolist()),
             "lost": self.lost,
             "definition": DEFINITION,
         }

@@ -1,7 +1,11 @@
 """``chop-drake campaign`` end to end: SIGKILL midway and resume (no lost,
 no duplicated rows), a finished campaign's rerun simulates nothing, a
 different spec in the same folder is refused (exit 2), --force starts
-over; and the ported studies on the engine."""
+over; and the ported studies on the engine.
+
+The spec's disturbance is 0.03 N m: at 0.1 N m the load halved at 1 s
+throws the elbow 0.98 rad past its initial error (the start bound of the
+verdict: lost_tracking), and every run here should finish ok."""
 
 import os
 import signal
@@ -17,7 +21,7 @@ base:
   duration: 2.0
   windows: [[0.5, 1.0], [1.0, 2.0]]
   parameter_change: {time: 1.0, factor: 2.0}
-  disturbance: {kind: sine, amplitude: [0.1, 0.1, 0.1]}
+  disturbance: {kind: sine, amplitude: [0.03, 0.03, 0.03]}
 vary:
   parameter_change.factor: [0.5, 1.0, 2.0]
   disturbance.frequency: [[0.5, 0.5, 0.5], [2.0, 2.0, 2.0]]

@@ -131,10 +131,11 @@ def test_stop_on_lost_tracking_stops_there_and_writes_the_run(dead_run,
     assert spans == [(1.2, 1.5, False), (1.5, 4.0, False)]
 
 
-def test_a_short_run_in_its_start_transient_is_not_judged():
+def test_a_short_run_in_its_start_transient_meets_only_the_start_bound():
     """1 s: the error is above 0.1 rad after 0.1 s (the windows' settling
     time) until about 0.94 s; unless settling_time is set, a run shorter
-    than 10 s is not judged."""
+    than 10 s is judged only by the start bound, which a transient that
+    closes its initial error meets."""
     data = "duration: 1.0\nparameter_change: null\n"
     result = simulate(load_config(data=data + "log_period: 0.05\n"))
     assert result.status == "ok"
@@ -147,6 +148,35 @@ def test_a_short_run_in_its_start_transient_is_not_judged():
     lost = strict.metrics["tracking"]["lost"]
     assert lost["time_s"] == pytest.approx(0.5, abs=0.011)
     assert lost["error_rad"] > 0.3
+
+
+PLANAR_START = ("robot: {name: planar2}\nduration: 2.0\n"
+                "parameter_change: null\n")
+
+
+def test_the_start_bound_catches_a_joint_thrown_before_settling():
+    """planar2 starts 0.01 rad off; its shoulder at 0.01 of its torque from
+    0.5 s falls away long before the settled verdict (10 s) would look:
+    the start bound (initial error + max_tracking_error) calls it lost, in
+    a run of 2 s. Without the fault the same run stays ok."""
+    healthy = simulate(load_config(data=PLANAR_START))
+    assert healthy.status == "ok", healthy.reason
+    e0 = _error(healthy.log)[0]
+    tracking = healthy.metrics["tracking"]
+    assert tracking["judged_from_s"] is None
+    assert tracking["initial_error_rad"] == pytest.approx(e0, abs=1e-12)
+    dead = simulate(load_config(data=PLANAR_START + (
+        "actuator_fault: {joint: 0, time: 0.5, capacity: 0.01}\n")))
+    assert dead.status == "lost_tracking"
+    lost = dead.metrics["tracking"]["lost"]
+    assert (lost["joint"], lost["phase"]) == (0, "start")
+    assert lost["bound_rad"] == pytest.approx(e0[0] + 0.1)
+    assert lost["error_rad"] > lost["bound_rad"]
+    # The same crossing read back from the log (10 ms samples).
+    t, err = dead.log["t"], _error(dead.log)
+    k = np.nonzero(err[:, 0] > e0[0] + 0.1)[0][0]
+    assert abs(t[k] - lost["time_s"]) <= 0.011
+    assert "(the start bound, before t = 10 s)" in dead.reason
 
 
 def test_a_campaign_carries_lost_tracking(dead_run, tmp_path):

@@ -176,10 +176,12 @@ class Config:
     # 10 s (the paper's settling); for runs shorter than 20 s the windows
     # start at a tenth of the duration, but the verdict still counts from
     # 10 s (a start transient can outlast a tenth of a short run), so a
-    # run shorter than 10 s is judged only when this is set.
+    # run shorter than 10 s meets only the start bound (max_tracking_error)
+    # unless this is set.
     settling_time: typing.Optional[float] = None
     # A run whose joint error |delta - delta_ref| exceeds this (rad) on any
-    # joint from settling_time (null: 10 s) on ends with status
+    # joint from settling_time (null: 10 s) on, or exceeds that joint's
+    # initial error plus this before (the start bound), ends with status
     # lost_tracking (never ok; chop-drake simulate exits 1), naming the
     # first joint and time (metrics.json: tracking).
     max_tracking_error: float = 0.1
