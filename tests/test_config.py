@@ -17,8 +17,8 @@ from pydrake.common.yaml import yaml_dump_typed
 from chop_drake.configuration import (
     Config,
     ConfigError,
+    choc_checks,
     load_config,
-    validation,
 )
 from chop_drake.configuration.defaults import complete
 from chop_drake.controllers.choc.config import ChocConfig, preset
@@ -318,7 +318,8 @@ _UNREACHABLE_P2 = ("trajectory: {kind: circle, center: [0.8, 0.0, 0.35], "
                    "radius: 0.2, angular_frequency: 1.0}\nduration: 2.0")
 
 # (YAML, a regular expression the message must contain). Each names the
-# field; together they trigger every rule of validation.py.
+# field; together they trigger every rule of validation.py and
+# choc_checks.py.
 RULES = [
     ("duration: 0", r"^duration = 0"),
     ("duration: -1", r"^duration = -1"),
@@ -628,7 +629,7 @@ def test_empty_tau_a_band_message(monkeypatch):
     """The Remark 3 band rule. The nu ordering rules already imply a
     non-empty band (see the next test), so the rule is a safety net; it is
     exercised here with a band function that returns an empty band."""
-    monkeypatch.setattr(validation, "tau_a_band", lambda *a: (
+    monkeypatch.setattr(choc_checks, "tau_a_band", lambda *a: (
         np.full(3, 0.1), np.full(3, -0.1)))
     with pytest.raises(ConfigError, match=r"^choc.tau_a_band = .* is empty"):
         load_config(data="{}")

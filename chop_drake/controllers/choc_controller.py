@@ -32,6 +32,7 @@ from chop_drake.controllers.choc.config import ChocConfig
 from chop_drake.controllers.choc.critic import ChocCritic
 from chop_drake.controllers.choc.feedforward import Feedforward
 from chop_drake.controllers.choc.law import ChocLaw
+from chop_drake.controllers.choc.loop_rate import fixed_input_weights
 from chop_drake.controllers.choc.sizing import complete_options
 from chop_drake.controllers.limits.saturation import (
     add_choc_torque_path,
@@ -106,8 +107,10 @@ class ChocController(ControllerPortsMixin, Diagram):
         design_pose: the pose of gamma*, rho and the Riccati start (default:
             the plant's default positions; zeros for a RobotModel).
         critic_pose: the learner's fixed pose (default: design_pose).
-        design_poses: poses the sampled design checks (default: the design
-            and critic poses).
+        design_poses: reference poses (n each) from which the poses that
+            the sampled design and the loop-rate limit
+            (``options.max_loop_rate``) check are picked (default: the
+            design and critic poses).
         sampled_design: a SampledDesign computed elsewhere (the config
             route's, on its reference), or None to design here.
         hardware: the sampled step's HardwareConfig (None: ideal).
@@ -193,14 +196,25 @@ def _law(model, opts, q0, qc, period, hw, limits, design, poses):
     or searched here for ``options.sampled_design: damping``), float32 for
     the STM32's arithmetic (``hardware.float32``)."""
 
+    if design is not None:
+        poses = design.poses
+    elif poses is not None:
+        poses = pick_design_poses(model, poses, qc)
+
+    # The loop-rate limit is the unscaled law's: the sampled design's
+    # Theta scale then slows the limited loop further.
+    base = fixed_input_weights(opts, ChocLaw(opts, model, q0, q_critic=qc,
+                                             rate_poses=poses))
+
     def law_with(s, learning=None, dtype=np.float64):
         o = dataclasses.replace(
-            opts, theta=[s * x for x in opts.theta],
+            base, theta=[s * x for x in base.theta],
             learning=opts.learning if learning is None else learning)
         return ChocLaw(o, model, q0, q_critic=qc, dtype=dtype)
 
     if period and opts.sampled_design == "damping" and design is None:
-        poses = pick_design_poses(model, [q0] if poses is None else poses, qc)
+        if poses is None:
+            poses = pick_design_poses(model, [q0], qc)
         design = tune_theta(lambda s: law_with(s, "off"), model, period,
                             poses, limits, hw, opts.sampled_damping,
                             opts.sampled_design_loads)

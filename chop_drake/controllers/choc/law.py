@@ -14,6 +14,7 @@ from chop_drake.controllers.choc import analytic_kernels
 from chop_drake.controllers.choc import kernels as kn
 from chop_drake.controllers.choc.basis import Basis
 from chop_drake.controllers.choc.law_step import LawStep, _as, _as_all, _vector
+from chop_drake.controllers.choc.loop_rate import limit_loop_rate
 from chop_drake.controllers.choc.riccati import (
     game_riccati,
     gamma_star,
@@ -39,9 +40,13 @@ class ChocLaw:
         dtype: float64, or float32 for the STM32's single precision (the
             kernels then run on float32 arrays; gamma* and the Riccati
             equation stay float64 design-time computations).
+        rate_poses: poses besides q_init at which the loop-rate limit
+            (``max_loop_rate``) is checked (the reference's; None: q_init
+            only).
     """
 
-    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64):
+    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64,
+                 rate_poses=None):
         c = self.c = choc
         self.model = model
         n = self.n = model.n
@@ -78,6 +83,21 @@ class ChocLaw:
         ])
         self.q_init = np.asarray(q_init, dtype=float)
         A, B, D = self.linearization(self.q_init)
+        # max_loop_rate: Bryson's tau* weights raised where they close a
+        # loop faster than the limit (loop_rate).
+        self.loop_rate = None
+        if c.R is None and c.max_loop_rate is not None:
+            ratio = self.r_eff / self.r
+            poses = ([self.q_init] + ([] if q_critic is None else [q_critic])
+                     + ([] if rate_poses is None else list(rate_poses)))
+            Bs = [self.linearization(q)[1] for q in poses]
+            r, self.loop_rate, _ = limit_loop_rate(
+                A, B, Bs, self.theta, self.r, lambda r: r * ratio,
+                np.arange(n, nz), c.max_loop_rate)
+            # Only the raised entries change (the others keep their bits).
+            raised = r != self.r
+            self.r = np.where(raised, r, self.r)
+            self.r_eff = np.where(raised, r * ratio, self.r_eff)
         self.gamma_star = gamma_star(A, B, D, self.theta, self.r_eff)
         self.rho = c.rho if c.rho is not None else 2.0 * self.gamma_star
         warn_if_infeasible(self.rho, self.gamma_star)

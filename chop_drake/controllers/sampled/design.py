@@ -265,12 +265,17 @@ def loop_damping(ctrl, plants, poses, finite_difference, velocity):
     load-scaled ones), over ``poses`` and over the eigenvalues of
     :func:`loop_jacobian` (at velocity ``velocity``, n, on every pose) of
     their :func:`equivalent_damping`: > 0 iff the sampled loop is stable
-    there, and the period-2 mode of a too-stiff design has the smallest."""
+    there, and the period-2 mode of a too-stiff design has the smallest.
+    A loop whose linearization is not finite (the plant's own period
+    overflowing at a nearly singular inertia) counts as -1."""
     worst = np.inf
     for model in plants if isinstance(plants, (list, tuple)) else [plants]:
         for q in poses:
             J = loop_jacobian(ctrl, model, np.asarray(q, float),
                               np.asarray(velocity, float), finite_difference)
+            if not np.all(np.isfinite(J)):
+                worst = -1.0
+                continue
             zeta = equivalent_damping(np.linalg.eigvals(J),
                                       ctrl.sample_period)
             worst = min(worst, float(zeta.min()))

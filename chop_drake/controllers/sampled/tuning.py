@@ -15,6 +15,7 @@ import pathlib
 
 import numpy as np
 
+from chop_drake.controllers.choc.loop_rate import fixed_input_weights
 from chop_drake.controllers.limits.saturation import tau_a_band
 from chop_drake.controllers.sampled.design import (
     REFERENCE_SAMPLES,
@@ -86,25 +87,35 @@ def tune_theta(make_law, model, period, poses, torque_limits, hardware,
                        analysis_velocity(model), target)
 
 
-def _design_inputs(config, model, make_law):
-    """(law_with, poses, torque_limits) of a zoh CHOC config's design."""
-    c = config.choc
-
-    def law_with(s):
-        choc = dataclasses.replace(
-            c, theta=[s * x for x in c.theta], learning="off")
-        return make_law(dataclasses.replace(config, choc=choc), model,
-                        np.float64)
-
-    # One whole period of the reference, whatever the run's duration (the
-    # design must not depend on it); the run's own span if the rest of the
-    # period leaves the arm's reach or limits.
+def reference_poses(config, model):
+    """REFERENCE_SAMPLES poses along one whole period of the config's
+    reference, whatever the run's duration (the design must not depend on
+    it); along the run's own span if the rest of the period leaves the
+    arm's reach or limits."""
     try:
         _, qs = check_reference(config.trajectory, model, np.inf)
     except ValueError:
         _, qs = check_reference(config.trajectory, model, config.duration)
     step = max(len(qs) // REFERENCE_SAMPLES, 1)
-    poses = design_poses(model, qs[::step], law_with(1.0).q_critic)
+    return qs[::step]
+
+
+def _design_inputs(config, model, make_law):
+    """(law_with, poses, torque_limits) of a zoh CHOC config's design."""
+    c = config.choc
+    poses = design_poses(model, reference_poses(config, model),
+                         make_law(config, model, np.float64).q_critic)
+    # The unscaled law's loop-rate limit, kept at every Theta scale (as
+    # ChocController keeps it).
+    base = fixed_input_weights(c, make_law(config, model, np.float64,
+                                           rate_poses=poses))
+
+    def law_with(s):
+        choc = dataclasses.replace(
+            base, theta=[s * x for x in base.theta], learning="off")
+        return make_law(dataclasses.replace(config, choc=choc), model,
+                        np.float64)
+
     chi1 = np.asarray(config.chi1, float)
     chi2 = np.asarray(config.chi2, float)
     lo, hi = tau_a_band(chi1, chi2, c.nu1, c.nu2, c.tau_a_band)
@@ -147,4 +158,4 @@ def load_damping(config, model, make_law, factors):
 
 
 __all__ = ["controller_factory", "design_for_config", "load_damping",
-           "tune_theta"]
+           "reference_poses", "tune_theta"]

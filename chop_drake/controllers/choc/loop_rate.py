@@ -1,0 +1,103 @@
+"""The loop-rate limit of the Bryson input weights (``choc.max_loop_rate``).
+
+Bryson's rule sizes the cost of each optimal input by its bound, R_i =
+1/varsigma_i^2, whatever the inertia it drives: tau* enters e_psi_dot
+through H(q)^-1 (eq 12), so on a joint whose torque bound is large against
+its inertia (a light wrist behind a strong motor) the game's policy closes
+a loop of thousands of rad/s. Such a loop is stiff for the integrator of
+the continuous run (its steps shrink to ~1/rate) and unstable when sampled
+at any practical period (rate T > 2). The Scorbot's, planar2's and the PUMA
+560's fastest closed-loop modes are 125-155 rad/s; the Panda's reach
+1,200 rad/s and a random 7-joint arm's 39,000 rad/s.
+
+:func:`limit_loop_rate` raises the tau* weights of the joints that drive
+the fast modes until every eigenvalue of the linearized LQ loop (the game
+without its disturbance player) at the design pose is at most the limit:
+the fastest mode's joint (the tau* entry with the largest share of its
+input) gets R_i times (|lambda| / limit)^2, the factor by which the LQ gain
+of a first-order loop drops to the limit, and the loop is solved again.
+It is a design-time computation (numpy); the weights it leaves are the
+law's R.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from chop_drake.controllers.choc.riccati import game_riccati
+
+# Iterations of the weight update (each one Riccati solution), and the
+# tolerance on the limit.
+MAX_ITERATIONS = 200
+TOLERANCE = 1.0e-3
+
+
+def lq_rates(A, B0, Bs, theta, r_eff):
+    """The closed-loop eigenvalues and eigenvectors of the LQ policy
+    K = R^-1 B0^T P (P the stabilizing solution at (A, B0) with state
+    weight theta, input weight r_eff) on each loop A - B K_B, K_B =
+    R^-1 B^T P, for B in Bs (the input matrix at other poses: the critic
+    keeps its P while the policy acts through the pose's H^-1). Returns
+    [(eigenvalues, eigenvectors, K_B)], or None when there is no P."""
+    D = np.zeros((A.shape[0], 1))
+    P = game_riccati(A, B0, D, theta, r_eff, np.inf)
+    if P is None:
+        return None
+    out = []
+    for B in Bs:
+        K = (B.T @ P) / np.asarray(r_eff, float)[:, None]
+        lam, V = np.linalg.eig(A - B @ K)
+        out.append((lam, V, K))
+    return out
+
+
+def limit_loop_rate(A, B0, Bs, theta, r, to_r_eff, entries, limit):
+    """(r, the loop's fastest rate, iterations): the input weights r with
+    the entries ``entries`` (the tau* block) raised until every loop of
+    :func:`lq_rates` has its eigenvalues at most ``limit`` (rad/s) in
+    magnitude. Per iteration, each joint that drives a mode above the
+    limit (the entry with the largest share of that mode's input) has its
+    weight times (|lambda| / limit)^2 for its fastest such mode.
+
+    Args:
+        A, B0: the error system (12) at the design pose.
+        Bs: the input matrices at the poses to check (B0 among them).
+        theta: the state weight (nz).
+        r: the input weights (nz) before the limit (Bryson's).
+        to_r_eff: r -> the curvature weights the Riccati equation uses.
+        entries: the indices of r that may be raised.
+        limit: the loop-rate limit (rad/s, > 0).
+    """
+    r = np.array(r, dtype=float)
+    entries = np.asarray(entries)
+    fastest = np.inf
+    for it in range(MAX_ITERATIONS):
+        loops = lq_rates(A, B0, Bs, theta, to_r_eff(r))
+        if loops is None:
+            raise ValueError("choc.max_loop_rate: the linearized LQ loop "
+                             "has no stabilizing solution")
+        fastest = max(float(np.abs(lam).max()) for lam, _, _ in loops)
+        if fastest <= limit * (1.0 + TOLERANCE):
+            return r, fastest, it
+        factor = np.ones(r.size)
+        for lam, V, K in loops:
+            for i in np.nonzero(np.abs(lam) > limit)[0]:
+                share = np.abs(K[entries] @ V[:, i])
+                j = entries[int(np.argmax(share))]
+                factor[j] = max(factor[j], (abs(lam[i]) / limit) ** 2)
+        r *= factor
+    return r, fastest, MAX_ITERATIONS
+
+
+def fixed_input_weights(options, law):
+    """``options`` (a ChocConfig) with R fixed at ``law``'s when the law
+    limited its loop rate (``max_loop_rate``): a law made from them with
+    Theta scaled (the sampled design) keeps the limited weights instead of
+    limiting its softer loop again."""
+    if law.loop_rate is None:
+        return options
+    return dataclasses.replace(options, R=[float(x) for x in law.r],
+                               max_loop_rate=None)
+
+
+__all__ = ["fixed_input_weights", "limit_loop_rate", "lq_rates"]
