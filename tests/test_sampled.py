@@ -491,3 +491,23 @@ def test_the_design_is_kept_on_disk_and_redone_when_its_inputs_change(
     monkeypatch.setattr(design_cache, "_CACHE", {})
     with pytest.raises(AssertionError, match="searched again"):
         design_for_config(config, model, make_law)
+
+
+def test_the_design_plant_period_stops_at_an_overflow():
+    """A nearly singular inertia makes the design's RK4 period overflow:
+    the state becomes NaN, and the model (whose MultibodyPlant rejects a
+    non-finite velocity by ending the process) is not called with it."""
+    from chop_drake.controllers.sampled.design import _plant_period
+
+    class Model:
+        n, calls = 1, 0
+
+        def forward_dynamics(self, q, v, tau):
+            Model.calls += 1
+            assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+            return 1e200 * v * v  # overflows within the first substeps
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = _plant_period(Model(), np.array([0.0, 1.0]), np.zeros(1), 0.01)
+    assert np.all(np.isnan(x))
+    assert 0 < Model.calls < 4 * 8

@@ -117,20 +117,25 @@ def design_observer_gains(model, q, T, bandwidth):
 
 
 def _plant_period(model, x, tau, T, substeps=PLANT_SUBSTEPS):
-    """The nominal model's state after T under the held tau (RK4)."""
+    """The nominal model's state after T under the held tau (RK4); NaN
+    where the integration overflows (a nearly singular inertia: the model
+    is never called with a non-finite state)."""
     n = model.n
     h = T / substeps
 
     def f(y):
+        if not np.all(np.isfinite(y)):
+            return np.full(2 * n, np.nan)
         return np.concatenate([y[n:], model.forward_dynamics(
             y[:n], y[n:], tau)])
 
-    for _ in range(substeps):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(substeps):
+            k1 = f(x)
+            k2 = f(x + 0.5 * h * k1)
+            k3 = f(x + 0.5 * h * k2)
+            k4 = f(x + h * k3)
+            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
 
 
