@@ -31,10 +31,7 @@ from chop_drake.controllers.baselines.rac import RacController
 from chop_drake.controllers.choc.law import ChocLaw
 from chop_drake.controllers.choc_controller import ChocController
 from chop_drake.controllers.limits.saturation import make_physical_saturation
-from chop_drake.controllers.sampled.tuning import (
-    design_for_config,
-    reference_poses,
-)
+from chop_drake.controllers.sampled.tuning import design_for_config
 from chop_drake.ports import ControllerPorts
 from chop_drake.systems.arm_description import arm_for_config
 from chop_drake.systems.arms.registry import (
@@ -94,16 +91,14 @@ def make_plant(config):
     )
 
 
-def make_law(config, model, dtype=np.float64, rate_poses=None):
+def make_law(config, model, dtype=np.float64):
     """The ChocLaw of ``config`` on the nominal ``model``: rho and the
     Riccati start at delta(0), the critic's fixed pose (critic_pose
-    "reference") at delta_ref(0); the loop-rate limit also at
-    ``rate_poses``."""
+    "reference") at delta_ref(0)."""
     n = model.n
     q0 = np.asarray(config.plant.initial_state[:n], dtype=float)
     q_ref0, _ = reference_start(config.trajectory, model)
-    return ChocLaw(config.choc, model, q0, q_critic=q_ref0, dtype=dtype,
-                   rate_poses=rate_poses)
+    return ChocLaw(config.choc, model, q0, q_critic=q_ref0, dtype=dtype)
 
 
 def add_choc_controller(builder, config, model, sensed, reference):
@@ -114,18 +109,16 @@ def add_choc_controller(builder, config, model, sensed, reference):
     n = model.n
     q0 = np.asarray(config.plant.initial_state[:n], dtype=float)
     q_ref0, _ = reference_start(config.trajectory, model)
-    design = poses = None
+    design = None
     if period and config.choc.sampled_design == "damping":
         design = design_for_config(config, model, make_law)
-    elif config.choc.max_loop_rate is not None:
-        poses = reference_poses(config, model)
     adaptation = config.adaptation
     ctrl = builder.AddNamedSystem("choc", ChocController(
         model, torque_lower=config.chi1, torque_upper=config.chi2,
         options=config.choc, sample_period=period,
         adaptation=None if adaptation.kind == "none" else adaptation,
         initial_weights=config.initial_weights, design_pose=q0,
-        critic_pose=q_ref0, design_poses=poses, sampled_design=design,
+        critic_pose=q_ref0, sampled_design=design,
         hardware=config.hardware if period else None,
     ))
     _connect_reference(builder, ctrl, n, sensed, reference)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from chop_drake.configuration import ConfigError, load_config
-from chop_drake.controllers.choc.loop_rate import limit_loop_rate
+from chop_drake.controllers.choc.loop_rate import limit_loop_rate, lq_rates
 from chop_drake.controllers.choc.riccati import (
     RhoBelowGammaStarWarning,
     game_riccati,
@@ -16,21 +16,30 @@ from chop_drake.systems.arms.registry import make_model
 
 
 def test_a_first_order_loop_by_hand():
-    """x_dot = b u, cost theta x^2 + r u^2: the LQ loop's rate is
-    b sqrt(theta / r), so the limit L needs r = b^2 theta / L^2, reached
-    in one update."""
+    """x_dot = b u, cost theta x^2 + r u^2: the LQ pole is
+    b sqrt(theta / r) (the Riccati solution of the 1 x 1 loop, by
+    lq_rates), so the limit L needs r = b^2 theta / L^2; a weight already
+    above it keeps its bits."""
     b, theta, r, limit = 40.0, 100.0, 0.01, 250.0
-    A, B = np.zeros((1, 1)), np.array([[b]])
-    assert b * np.sqrt(theta / r) == pytest.approx(4000.0)
-    r1, fastest, iterations = limit_loop_rate(
-        A, B, [B], [theta], [r], lambda r: r, [0], limit)
-    assert r1[0] == pytest.approx(b * b * theta / limit**2)
-    assert fastest == pytest.approx(limit)
-    assert iterations == 1
-    # A loop already slower than the limit keeps its weight.
-    r2, fastest, iterations = limit_loop_rate(
-        A, B, [B], [theta], [r], lambda r: r, [0], 5000.0)
-    assert (r2[0], iterations) == (r, 0)
+    (lam, _, _), = lq_rates(np.zeros((1, 1)), np.array([[b]]),
+                            [np.array([[b]])], [theta], [r])
+    assert abs(lam[0]) == pytest.approx(b * np.sqrt(theta / r))
+    # One joint: r = [psi* weight, tau* weight]; cb = 1, h = b.
+    ratio = np.ones(2)
+    r1, fastest = limit_loop_rate([b], [1.0], [theta], [5.0, r], ratio,
+                                  limit)
+    assert r1[1] == pytest.approx(b * b * theta / limit**2)
+    assert r1[0] == 5.0 and fastest == pytest.approx(limit)
+    (lam, _, _), = lq_rates(np.zeros((1, 1)), np.array([[b]]),
+                            [np.array([[b]])], [theta], [r1[1]])
+    assert abs(lam[0]) == pytest.approx(limit)
+    # The recentred cost's curvature (r_eff = ratio r) is what is limited.
+    r2, _ = limit_loop_rate([b], [1.0], [theta], [5.0, r],
+                            np.array([1.0, 4.0]), limit)
+    assert 4.0 * r2[1] == pytest.approx(r1[1])
+    slow, fastest = limit_loop_rate([b], [1.0], [theta], [5.0, r], ratio,
+                                    5000.0)
+    assert slow[1] == r and fastest == pytest.approx(4000.0)
 
 
 def _law(data):
@@ -57,19 +66,28 @@ def _game_rate(law, q):
     return np.abs(np.linalg.eigvals(A - G @ P)).max()
 
 
-def test_the_pandas_wrist_is_slowed_to_the_limit():
+def test_the_pandas_wrist_is_slowed_and_its_big_joints_are_not():
     """Bryson's weights close a loop of about 1,200 rad/s at the Panda's
-    start; the limit raises the tau* weights of the joints behind it, and
-    the game's own loop (with its disturbance player) is then near the
-    limit, not far above it."""
+    start. The limit raises the tau* weights of the joints whose own loop
+    is too fast (the wrist, and joints 3-4 through their (H^-1)_jj) by a
+    few times, leaves the shoulder's bits alone, and the game's coupled
+    loop slows (its off-diagonal H^-1 keeps it above the limit)."""
     bryson = _law("robot: {name: panda}\nchoc: {max_loop_rate: null}")
     limited = _law("robot: {name: panda}")
     n = limited.n
     assert _game_rate(bryson, bryson.q_init) > 1000.0
-    assert np.array_equal(limited.r[:n], bryson.r[:n])
-    assert np.all(limited.r[n:] >= bryson.r[n:])
-    assert limited.loop_rate <= 250.0 * 1.001
-    assert _game_rate(limited, limited.q_init) < 1.2 * 250.0
+    assert np.array_equal(limited.r[:n + 2], bryson.r[:n + 2])
+    scale = limited.r[n:] / bryson.r[n:]
+    assert np.all(scale >= 1.0) and np.all(scale[2:] > 2.0)
+    assert np.all(scale < 10.0)
+    # Each raised joint's decoupled loop is at the limit, by hand.
+    hinv = np.max([np.diag(np.linalg.inv(limited.model.mass_matrix(q)))
+                   for q in (limited.q_init, limited.q_critic)], axis=0)
+    rate = limited.cb * hinv * np.sqrt(limited.theta[n:] / limited.r_eff[n:])
+    assert np.allclose(rate[2:], 250.0) and np.all(rate[:2] < 250.0)
+    assert limited.loop_rate == 250.0
+    assert _game_rate(limited, limited.q_init) < 0.7 * _game_rate(
+        bryson, bryson.q_init)
 
 
 @pytest.mark.parametrize("value", ["0", "-1.0", ".nan", ".inf"])
@@ -102,3 +120,19 @@ def test_a_scaled_theta_keeps_the_limited_weights():
         paper = _law("choc: {preset: paper}")
     assert paper.loop_rate is None
     assert fixed_input_weights(paper.c, paper) is paper.c
+
+
+def test_the_coupled_limit_slows_every_mode():
+    """loop_rate_modes: coupled iterates on the coupled LQ loop: at the
+    Panda's start no mode stays above the limit, at the price of raising
+    the elbow's weight by far more than the per-joint rule does."""
+    joint = _law("robot: {name: panda}")
+    coupled = _law("robot: {name: panda}\nchoc: {loop_rate_modes: coupled}")
+    n = coupled.n
+    A, B0, _ = coupled.linearization(coupled.q_init)
+    (lam, _, _), = lq_rates(A, B0, [B0], coupled.theta, coupled.r_eff)
+    assert np.abs(lam).max() <= 250.0 * 1.001
+    assert coupled.loop_rate <= 250.0 * 1.001
+    assert coupled.r[n + 3] > 30.0 * joint.r[n + 3]
+    with pytest.raises(ConfigError, match=r"^choc\.loop_rate_modes"):
+        load_config(data="choc: {loop_rate_modes: both}")

@@ -142,6 +142,7 @@ CHOC_CHOICES = {
     "critic_pose": ("current", "reference"),
     "sampled_design": ("hold", "damping"),
     "extrapolation_states": ("pairs", "minimal"),
+    "loop_rate_modes": ("joint", "coupled"),
 }
 
 

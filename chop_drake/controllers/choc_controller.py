@@ -107,10 +107,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         design_pose: the pose of gamma*, rho and the Riccati start (default:
             the plant's default positions; zeros for a RobotModel).
         critic_pose: the learner's fixed pose (default: design_pose).
-        design_poses: reference poses (n each) from which the poses that
-            the sampled design and the loop-rate limit
-            (``options.max_loop_rate``) check are picked (default: the
-            design and critic poses).
+        design_poses: poses the sampled design checks (default: the design
+            and critic poses).
         sampled_design: a SampledDesign computed elsewhere (the config
             route's, on its reference), or None to design here.
         hardware: the sampled step's HardwareConfig (None: ideal).
@@ -196,15 +194,9 @@ def _law(model, opts, q0, qc, period, hw, limits, design, poses):
     or searched here for ``options.sampled_design: damping``), float32 for
     the STM32's arithmetic (``hardware.float32``)."""
 
-    if design is not None:
-        poses = design.poses
-    elif poses is not None:
-        poses = pick_design_poses(model, poses, qc)
-
     # The loop-rate limit is the unscaled law's: the sampled design's
     # Theta scale then slows the limited loop further.
-    base = fixed_input_weights(opts, ChocLaw(opts, model, q0, q_critic=qc,
-                                             rate_poses=poses))
+    base = fixed_input_weights(opts, ChocLaw(opts, model, q0, q_critic=qc))
 
     def law_with(s, learning=None, dtype=np.float64):
         o = dataclasses.replace(
@@ -213,8 +205,7 @@ def _law(model, opts, q0, qc, period, hw, limits, design, poses):
         return ChocLaw(o, model, q0, q_critic=qc, dtype=dtype)
 
     if period and opts.sampled_design == "damping" and design is None:
-        if poses is None:
-            poses = pick_design_poses(model, [q0], qc)
+        poses = pick_design_poses(model, [q0] if poses is None else poses, qc)
         design = tune_theta(lambda s: law_with(s, "off"), model, period,
                             poses, limits, hw, opts.sampled_damping,
                             opts.sampled_design_loads)

@@ -35,7 +35,7 @@ def loop_rate_row(config, name):
     poses = reference_poses(config, model)
     rows = {}
     for key, cfg in (("bryson", bryson), ("limited", config)):
-        law = make_law(cfg, model, rate_poses=poses)
+        law = make_law(cfg, model)
         at_start, *along = _fastest(law, [law.q_init, *poses])
         rows[key] = {"at_start": at_start, "along_reference": max(along),
                      "gamma_star": float(law.gamma_star)}

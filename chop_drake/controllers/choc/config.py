@@ -45,17 +45,21 @@ class ChocConfig:
     # The paper: I. null = repair "bryson": 1/varsigma_i^2 per joint (64
     # for the Scorbot's nu).
     R: typing.Optional[list[float]] = None
-    # The fastest loop that Bryson's weights (R: null) may close (rad/s):
-    # the tau* weights of the joints that drive faster modes of the
-    # linearized LQ loop (its P at delta(0), its policy through H(q)^-1
-    # at delta(0), the critic's pose and the reference's poses of highest
-    # H^-1) are raised until none is faster
-    # (chop_drake.controllers.choc.loop_rate; docs/readings.md#loop-rate).
-    # A light joint with a strong motor closes a loop of thousands of
-    # rad/s: stiff when continuous, unstable when sampled. The Scorbot,
-    # planar2 and the PUMA 560 (at most 209, 142, 162 rad/s) are below the
-    # default; null: Bryson's weights as they are.
+    # The fastest loop that Bryson's weights (R: null) may close (rad/s;
+    # chop_drake.controllers.choc.loop_rate, docs/readings.md#loop-rate).
+    # tau* acts through H^-1, so a light joint behind a strong motor
+    # closes a loop of thousands of rad/s: stiff when continuous, unstable
+    # when sampled. The Scorbot, planar2 and the PUMA 560 are below the
+    # default (their weights keep their bits); null: Bryson's weights.
     max_loop_rate: typing.Optional[float] = 250.0
+    # Which loops max_loop_rate limits: "joint" raises the tau* weight of
+    # each joint whose own loop (through (H^-1)_jj at delta(0) and the
+    # critic's pose) is faster, to the weight that puts it at the limit |
+    # "coupled" iterates on the coupled LQ loop's eigenvalues until none is
+    # faster (slows the modes that the off-diagonal H^-1 couples, and with
+    # them the big joints that drive them: the Panda's elbow then loses
+    # its doubled load).
+    loop_rate_modes: str = "joint"
     # rho: disturbance attenuation level. The paper: 0.5 (below gamma*,
     # infeasible). null = repair "rho": 2 gamma* of the linearized game at
     # delta(0) (see chop_drake.controllers.choc.riccati.gamma_star).

@@ -14,7 +14,10 @@ from chop_drake.controllers.choc import analytic_kernels
 from chop_drake.controllers.choc import kernels as kn
 from chop_drake.controllers.choc.basis import Basis
 from chop_drake.controllers.choc.law_step import LawStep, _as, _as_all, _vector
-from chop_drake.controllers.choc.loop_rate import limit_loop_rate
+from chop_drake.controllers.choc.loop_rate import (
+    limit_coupled_rate,
+    limit_loop_rate,
+)
 from chop_drake.controllers.choc.riccati import (
     game_riccati,
     gamma_star,
@@ -40,13 +43,9 @@ class ChocLaw:
         dtype: float64, or float32 for the STM32's single precision (the
             kernels then run on float32 arrays; gamma* and the Riccati
             equation stay float64 design-time computations).
-        rate_poses: poses besides q_init at which the loop-rate limit
-            (``max_loop_rate``) is checked (the reference's; None: q_init
-            only).
     """
 
-    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64,
-                 rate_poses=None):
+    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64):
         c = self.c = choc
         self.model = model
         n = self.n = model.n
@@ -83,17 +82,24 @@ class ChocLaw:
         ])
         self.q_init = np.asarray(q_init, dtype=float)
         A, B, D = self.linearization(self.q_init)
-        # max_loop_rate: Bryson's tau* weights raised where they close a
-        # loop faster than the limit (loop_rate).
+        # max_loop_rate: Bryson's tau* weights raised where a joint's own
+        # loop is faster than the limit (loop_rate).
         self.loop_rate = None
         if c.R is None and c.max_loop_rate is not None:
+            hinv = np.max([np.diag(np.linalg.inv(model.mass_matrix(q)))
+                           for q in (self.q_init, q_init if q_critic is None
+                                     else q_critic)], axis=0)
             ratio = self.r_eff / self.r
-            poses = ([self.q_init] + ([] if q_critic is None else [q_critic])
-                     + ([] if rate_poses is None else list(rate_poses)))
-            Bs = [self.linearization(q)[1] for q in poses]
-            r, self.loop_rate, _ = limit_loop_rate(
-                A, B, Bs, self.theta, self.r, lambda r: r * ratio,
-                np.arange(n, nz), c.max_loop_rate)
+            if c.loop_rate_modes == "coupled":
+                Bs = [self.linearization(q)[1] for q in (
+                    self.q_init, q_init if q_critic is None else q_critic)]
+                r, self.loop_rate, _ = limit_coupled_rate(
+                    A, B, Bs, self.theta, self.r, lambda r: r * ratio,
+                    np.arange(n, nz), c.max_loop_rate)
+            else:
+                r, self.loop_rate = limit_loop_rate(
+                    hinv, self.cb, self.theta[n:], self.r, ratio,
+                    c.max_loop_rate)
             # Only the raised entries change (the others keep their bits).
             raised = r != self.r
             self.r = np.where(raised, r, self.r)

@@ -10,14 +10,22 @@ at any practical period (rate T > 2). The Scorbot's, planar2's and the PUMA
 560's fastest closed-loop modes are 125-155 rad/s; the Panda's reach
 1,200 rad/s and a random 7-joint arm's 39,000 rad/s.
 
-:func:`limit_loop_rate` raises the tau* weights of the joints that drive
-the fast modes until every eigenvalue of the linearized LQ loop (the game
-without its disturbance player) at the design pose is at most the limit:
-the fastest mode's joint (the tau* entry with the largest share of its
-input) gets R_i times (|lambda| / limit)^2, the factor by which the LQ gain
-of a first-order loop drops to the limit, and the loop is solved again.
-It is a design-time computation (numpy); the weights it leaves are the
-law's R.
+``choc.loop_rate_modes`` picks the rule. ``joint`` (default):
+:func:`limit_loop_rate` raises the tau* weight of each joint whose own
+loop, decoupled (eq 12's tau* channel of that joint alone, through the
+largest (H^-1)_jj of delta(0) and the critic's pose), is faster than the
+limit, to the weight that puts it at the limit. A closed form, per joint:
+the weights of the joints that are slow enough keep their bits, and no
+joint is slowed for a mode that another joint's torque drives through
+the off-diagonal H^-1 (an iteration on the coupled loop's eigenvalues
+raised the Panda's elbow 1,700-fold for its wrist's modes, and the elbow
+then lost its load). :func:`lq_rates` gives the coupled loop's
+eigenvalues, which the studies report (the coupling puts them above the
+limit). ``coupled``: :func:`limit_coupled_rate` iterates on those
+eigenvalues until none is above the limit, raising for each fast mode the
+joint with the largest share of its input; it slows every mode, and with
+it the joints whose torque drives a wrist mode. Both are design-time
+computations (numpy); the weights they leave are the law's R.
 """
 
 import dataclasses
@@ -26,8 +34,8 @@ import numpy as np
 
 from chop_drake.controllers.choc.riccati import game_riccati
 
-# Iterations of the weight update (each one Riccati solution), and the
-# tolerance on the limit.
+# loop_rate_modes coupled: iterations of the weight update (each one
+# Riccati solution), and the tolerance on the limit.
 MAX_ITERATIONS = 200
 TOLERANCE = 1.0e-3
 
@@ -51,8 +59,39 @@ def lq_rates(A, B0, Bs, theta, r_eff):
     return out
 
 
-def limit_loop_rate(A, B0, Bs, theta, r, to_r_eff, entries, limit):
-    """(r, the loop's fastest rate, iterations): the input weights r with
+def limit_loop_rate(hinv, cb, theta_psi, r, ratio, limit):
+    """(r, the fastest decoupled rate): Bryson's weights r (nz) with each
+    joint's tau* weight raised so that its decoupled loop is at most
+    ``limit`` (rad/s).
+
+    Joint j's tau* loop, alone, is e_psi_j_dot = cb_j h_j tau*_j (eq 12
+    with h_j = (H^-1)_jj) under the cost theta_psi_j e^2 + r_eff_j tau^2;
+    its LQ pole is cb_j h_j sqrt(theta_psi_j / r_eff_j). The weight that
+    puts it at the limit is r_eff_j = theta_psi_j (cb_j h_j / limit)^2; a
+    weight already above it is kept (bit for bit).
+
+    Args:
+        hinv: (H^-1)_jj per joint (n), the largest over the poses checked.
+        cb: tau*'s input gain factor per joint (1/(1 + K1) or 1).
+        theta_psi: the e_psi block of Theta (n).
+        r: the input weights (nz = 2n: the psi* block, then tau*).
+        ratio: r_eff / r per entry (the curvature of the recentred cost).
+        limit: the loop-rate limit (rad/s, > 0).
+    """
+    r = np.array(r, dtype=float)
+    n = r.size // 2
+    gain = np.asarray(cb, float) * np.asarray(hinv, float)
+    th = np.asarray(theta_psi, float)
+    rates = gain * np.sqrt(th / (r[n:] * ratio[n:]))
+    need = th * (gain / limit) ** 2 / ratio[n:]
+    raised = need > r[n:]
+    r[n:] = np.where(raised, need, r[n:])
+    return r, float(np.max(np.where(raised, limit, rates)))
+
+
+def limit_coupled_rate(A, B0, Bs, theta, r, to_r_eff, entries, limit):
+    """``choc.loop_rate_modes: coupled``. (r, the loop's fastest rate,
+    iterations): the input weights r with
     the entries ``entries`` (the tau* block) raised until every loop of
     :func:`lq_rates` has its eigenvalues at most ``limit`` (rad/s) in
     magnitude. Per iteration, each joint that drives a mode above the
@@ -100,4 +139,5 @@ def fixed_input_weights(options, law):
                                max_loop_rate=None)
 
 
-__all__ = ["fixed_input_weights", "limit_loop_rate", "lq_rates"]
+__all__ = ["fixed_input_weights", "limit_coupled_rate", "limit_loop_rate",
+           "lq_rates"]

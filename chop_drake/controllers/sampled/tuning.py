@@ -103,12 +103,11 @@ def reference_poses(config, model):
 def _design_inputs(config, model, make_law):
     """(law_with, poses, torque_limits) of a zoh CHOC config's design."""
     c = config.choc
-    poses = design_poses(model, reference_poses(config, model),
-                         make_law(config, model, np.float64).q_critic)
     # The unscaled law's loop-rate limit, kept at every Theta scale (as
     # ChocController keeps it).
-    base = fixed_input_weights(c, make_law(config, model, np.float64,
-                                           rate_poses=poses))
+    law = make_law(config, model, np.float64)
+    base = fixed_input_weights(c, law)
+    poses = design_poses(model, reference_poses(config, model), law.q_critic)
 
     def law_with(s):
         choc = dataclasses.replace(
