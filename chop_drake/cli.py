@@ -317,6 +317,11 @@ def make_parser():
     bench.add_argument("--baseline", default=None, metavar="DIR",
                        help="only: the paper scenario side by side with "
                        "the checkout DIR (its environment in DIR/.venv)")
+    bench.add_argument("--step-timing", action="store_true",
+                       help="only: the sampled step timed per sample, as "
+                       "in a 1 kHz torque callback (the Panda at 1 ms)")
+    bench.add_argument("--step-duration", type=float, default=120.0,
+                       help="simulated seconds of --step-timing's runs")
     bench.set_defaults(func=cmd_bench)
     return parser
 

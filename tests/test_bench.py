@@ -55,3 +55,21 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
     for rss in report["paper_run_peak_rss_mb"].values():
         assert 50 < rss < report["peak_rss_mb"] + 500
     assert "us/eval" in capsys.readouterr().out
+
+
+def test_step_timing_replays_the_samples_that_ran():
+    """Each sample of a short zoh run replayed alone gives the recorded
+    output bit for bit; one record per sample (t = 0, T, ..., the run's
+    end), not the post-run step-cost replays."""
+    from chop_drake.configuration import load_config
+    from chop_drake.studies.step_timing import step_timing
+
+    config = load_config(data="variant: zoh\nduration: 0.3\n"
+                              "parameter_change: null\n")
+    row = step_timing(config)
+    assert row["status"] == "ok"
+    assert row["samples"] == 31
+    assert row["mismatches"] == 0
+    assert row["budget_us"] == pytest.approx(1e4)
+    assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
+    assert 0 <= row["over_budget"] <= row["samples"]

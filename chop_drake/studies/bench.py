@@ -9,7 +9,8 @@ integrator steps, derivative evaluations and wall us per derivative
 evaluation. Then:
 
 - the law's cost per evaluation against the number of joints (n = 2, 3,
-  6: the planar arm, the Scorbot, the PUMA 560), and the whole command
+  6, 7, 12), the loop rates of each shipped arm with Bryson's weights and
+  with ``choc.max_loop_rate`` (:mod:`loop_rates`), and the whole command
   ``chop-drake simulate`` of the paper scenario, start-up included;
 - per-system microbenchmarks: us per CalcTimeDerivatives / output Eval of
   the plant, feedforward, critic, RAC and trajectory source, each in its own
@@ -26,6 +27,8 @@ evaluation. Then:
   joint errors;
 - peak RSS (resource.getrusage) and the machine (CPU model, cores, load).
 
+``--step-timing`` runs only the sampled step timed per sample
+(:mod:`step_timing`: the Panda at 1 ms, ``--step-duration`` s).
 ``--quick`` runs short scenarios only (well under a minute). ``--out FILE``
 writes everything as JSON. ``--baseline DIR`` runs only the paper scenario
 side by side with another checkout (:mod:`bench_baseline`).
@@ -35,6 +38,7 @@ import json
 import sys
 
 from chop_drake.studies import bench_parts as parts
+from chop_drake.studies import step_timing
 from chop_drake.studies.bench_baseline import print_side_by_side, side_by_side
 from chop_drake.studies.bench_runs import (
     CASES,
@@ -46,6 +50,8 @@ from chop_drake.studies.bench_runs import (
     peak_rss_mb,
     run_peak_rss_mb,
 )
+from chop_drake.studies.loop_rates import loop_rate_rows
+from chop_drake.studies.loop_rates import print_rows as print_loop_rates
 
 
 def _print_table(cases):
@@ -117,6 +123,14 @@ def main(args):
     quick = bool(getattr(args, "quick", False))
     out_path = getattr(args, "out", None)
     report = {"machine": machine_info(), "quick": quick, "repeat": repeat}
+    if getattr(args, "step_timing", False):
+        duration = float(getattr(args, "step_duration", 120.0))
+        report["step_timing"] = step_timing.panda_1khz(duration)
+        print(f"the Panda's sampled step at 1 ms, each of its samples "
+              f"replayed alone ({duration:g} s):")
+        step_timing.print_rows(report["step_timing"])
+        report["machine_after"] = machine_info()
+        return _write(report, out_path)
     baseline = getattr(args, "baseline", None)
     if baseline:
         report["baseline"] = str(baseline)
@@ -151,6 +165,10 @@ def main(args):
               f" {r['us_per_model_dynamics']:6.1f} per model dynamics")
     print(f"  fitted cost ~ n^p: p = {exponents['with_learner']:.2f} with "
           f"the learner, {exponents['without_learner']:.2f} without")
+    report["loop_rates"] = loop_rate_rows()
+    print("\nthe loop rates of Bryson's weights and of choc.max_loop_rate "
+          "(the LQ loop's fastest mode):")
+    print_loop_rates(report["loop_rates"])
     report["command_s"] = parts.command_times(
         1 if quick else repeat, 5.0 if quick else 120.0)
     print("\nthe whole command chop-drake simulate (paper scenario, start-up"
