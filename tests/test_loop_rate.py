@@ -73,7 +73,7 @@ def test_the_pandas_wrist_is_slowed_and_its_big_joints_are_not():
     few times, leaves the shoulder's bits alone, and the game's coupled
     loop slows (its off-diagonal H^-1 keeps it above the limit)."""
     bryson = _law("robot: {name: panda}\nchoc: {max_loop_rate: null}")
-    limited = _law("robot: {name: panda}")
+    limited = _law("robot: {name: panda}\nchoc: {loop_rate_modes: joint}")
     n = limited.n
     assert _game_rate(bryson, bryson.q_init) > 1000.0
     assert np.array_equal(limited.r[:n + 2], bryson.r[:n + 2])
@@ -123,11 +123,12 @@ def test_a_scaled_theta_keeps_the_limited_weights():
 
 
 def test_the_coupled_limit_slows_every_mode():
-    """loop_rate_modes: coupled iterates on the coupled LQ loop: at the
-    Panda's start no mode stays above the limit, at the price of raising
-    the elbow's weight by far more than the per-joint rule does."""
-    joint = _law("robot: {name: panda}")
-    coupled = _law("robot: {name: panda}\nchoc: {loop_rate_modes: coupled}")
+    """loop_rate_modes: coupled (the default) iterates on the coupled LQ
+    loop: at the Panda's start no mode stays above the limit, at the
+    price of raising the elbow's weight by far more than the per-joint
+    rule does."""
+    joint = _law("robot: {name: panda}\nchoc: {loop_rate_modes: joint}")
+    coupled = _law("robot: {name: panda}")
     n = coupled.n
     A, B0, _ = coupled.linearization(coupled.q_init)
     (lam, _, _), = lq_rates(A, B0, [B0], coupled.theta, coupled.r_eff)

@@ -52,14 +52,16 @@ class ChocConfig:
     # when sampled. The Scorbot, planar2 and the PUMA 560 are below the
     # default (their weights keep their bits); null: Bryson's weights.
     max_loop_rate: typing.Optional[float] = 250.0
-    # Which loops max_loop_rate limits: "joint" raises the tau* weight of
-    # each joint whose own loop (through (H^-1)_jj at delta(0) and the
-    # critic's pose) is faster, to the weight that puts it at the limit |
-    # "coupled" iterates on the coupled LQ loop's eigenvalues until none is
-    # faster (slows the modes that the off-diagonal H^-1 couples, and with
-    # them the big joints that drive them: the Panda's elbow then loses
-    # its doubled load).
-    loop_rate_modes: str = "joint"
+    # Which loops max_loop_rate limits: "coupled" iterates on the coupled
+    # LQ loop's eigenvalues (at delta(0) and the critic's pose) until none
+    # is faster, raising the weight of the joint that drives each fast
+    # mode (this slows the big joints whose torque drives a wrist mode
+    # through the off-diagonal H^-1: the Panda's error after its doubled
+    # load is 4.4e-2 rad) | "joint" raises each joint whose own loop,
+    # through (H^-1)_jj, is faster, to the limit (9.3e-3 rad there, but
+    # the coupled loop stays fast: a 1 ms random 7-joint arm and the
+    # Panda at 10 ms lose tracking, and continuous runs are 5-10x slower).
+    loop_rate_modes: str = "coupled"
     # rho: disturbance attenuation level. The paper: 0.5 (below gamma*,
     # infeasible). null = repair "rho": 2 gamma* of the linearized game at
     # delta(0) (see chop_drake.controllers.choc.riccati.gamma_star).

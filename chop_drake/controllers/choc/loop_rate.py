@@ -10,22 +10,27 @@ at any practical period (rate T > 2). The Scorbot's, planar2's and the PUMA
 560's fastest closed-loop modes are 125-155 rad/s; the Panda's reach
 1,200 rad/s and a random 7-joint arm's 39,000 rad/s.
 
-``choc.loop_rate_modes`` picks the rule. ``joint`` (default):
-:func:`limit_loop_rate` raises the tau* weight of each joint whose own
-loop, decoupled (eq 12's tau* channel of that joint alone, through the
-largest (H^-1)_jj of delta(0) and the critic's pose), is faster than the
-limit, to the weight that puts it at the limit. A closed form, per joint:
-the weights of the joints that are slow enough keep their bits, and no
-joint is slowed for a mode that another joint's torque drives through
-the off-diagonal H^-1 (an iteration on the coupled loop's eigenvalues
-raised the Panda's elbow 1,700-fold for its wrist's modes, and the elbow
-then lost its load). :func:`lq_rates` gives the coupled loop's
-eigenvalues, which the studies report (the coupling puts them above the
-limit). ``coupled``: :func:`limit_coupled_rate` iterates on those
-eigenvalues until none is above the limit, raising for each fast mode the
-joint with the largest share of its input; it slows every mode, and with
-it the joints whose torque drives a wrist mode. Both are design-time
-computations (numpy); the weights they leave are the law's R.
+``choc.loop_rate_modes`` picks the rule.
+
+- ``coupled`` (default): :func:`limit_coupled_rate` iterates on the
+  coupled LQ loop's eigenvalues (:func:`lq_rates`, at delta(0) and the
+  critic's pose) until none is above the limit, raising for each fast
+  mode the weight of the joint with the largest share of its input. It
+  slows every mode, and with them the big joints whose torque drives a
+  wrist mode through the off-diagonal H^-1 (the Panda's elbow weight
+  rises about 200-fold, and its error after a doubled load is 4.4e-2
+  rad).
+- ``joint``: :func:`limit_loop_rate` raises the tau* weight of each joint
+  whose own loop, decoupled (eq 12's tau* channel of that joint alone,
+  through the largest (H^-1)_jj of delta(0) and the critic's pose), is
+  faster than the limit, to the weight that puts it at the limit: a
+  closed form, the big joints barely touched (the Panda: 9.3e-3 rad after
+  its doubled load), but the coupled modes stay fast (stiff continuous
+  runs; a random 7-joint arm at 1 ms and the Panda at 10 ms lose
+  tracking).
+
+Both are design-time computations (numpy); the weights they leave are the
+law's R.
 """
 
 import dataclasses
