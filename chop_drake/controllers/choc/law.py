@@ -82,21 +82,21 @@ class ChocLaw:
         ])
         self.q_init = np.asarray(q_init, dtype=float)
         A, B, D = self.linearization(self.q_init)
-        # max_loop_rate: Bryson's tau* weights raised where a joint's own
-        # loop is faster than the limit (loop_rate).
+        # max_loop_rate: Bryson's tau* weights raised where the loop at
+        # delta(0) or the critic's pose is faster than the limit
+        # (loop_rate; loop_rate_modes: the coupled loop or each joint's).
         self.loop_rate = None
         if c.R is None and c.max_loop_rate is not None:
-            hinv = np.max([np.diag(np.linalg.inv(model.mass_matrix(q)))
-                           for q in (self.q_init, q_init if q_critic is None
-                                     else q_critic)], axis=0)
+            poses = (self.q_init, q_init if q_critic is None else q_critic)
             ratio = self.r_eff / self.r
             if c.loop_rate_modes == "coupled":
-                Bs = [self.linearization(q)[1] for q in (
-                    self.q_init, q_init if q_critic is None else q_critic)]
+                Bs = [self.linearization(q)[1] for q in poses]
                 r, self.loop_rate, _ = limit_coupled_rate(
                     A, B, Bs, self.theta, self.r, lambda r: r * ratio,
                     np.arange(n, nz), c.max_loop_rate)
             else:
+                hinv = np.max([np.diag(np.linalg.inv(model.mass_matrix(q)))
+                               for q in poses], axis=0)
                 r, self.loop_rate = limit_loop_rate(
                     hinv, self.cb, self.theta[n:], self.r, ratio,
                     c.max_loop_rate)
