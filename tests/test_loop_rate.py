@@ -137,3 +137,27 @@ def test_the_coupled_limit_slows_every_mode():
     assert coupled.r[n + 3] > 30.0 * joint.r[n + 3]
     with pytest.raises(ConfigError, match=r"^choc\.loop_rate_modes"):
         load_config(data="choc: {loop_rate_modes: both}")
+
+
+def test_the_coupled_limit_keeps_the_last_solvable_weights(monkeypatch):
+    """When a raise leaves the Riccati equation's reach, the coupled
+    limit returns the weights of the step before (whose loop it solved)
+    rather than failing: a loop x_dot = b u whose second step needs no
+    Riccati solution (lq_rates stubbed to fail after one)."""
+    import chop_drake.controllers.choc.loop_rate as lr
+
+    calls = []
+    real = lr.lq_rates
+
+    def flaky(*args):
+        calls.append(args[-1].copy())
+        return real(*args) if len(calls) == 1 else None
+
+    b, theta, r = 40.0, 100.0, 0.01
+    A, B = np.zeros((1, 1)), np.array([[b]])
+    monkeypatch.setattr(lr, "lq_rates", flaky)
+    r1, fastest, iterations = lr.limit_coupled_rate(
+        A, B, [B], [theta], [r], lambda r: r, [0], 250.0)
+    assert (r1[0], iterations) == (r, 1)
+    assert fastest == pytest.approx(b * np.sqrt(theta / r))
+    assert calls[1][0] > r  # the raise that could not be solved

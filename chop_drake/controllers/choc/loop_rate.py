@@ -111,18 +111,27 @@ def limit_coupled_rate(A, B0, Bs, theta, r, to_r_eff, entries, limit):
         to_r_eff: r -> the curvature weights the Riccati equation uses.
         entries: the indices of r that may be raised.
         limit: the loop-rate limit (rad/s, > 0).
+
+    Returns the last weights that the Riccati equation solved (with their
+    rate, above the limit) when the raised ones leave its numerical reach.
     """
     r = np.array(r, dtype=float)
     entries = np.asarray(entries)
-    fastest = np.inf
+    fastest, previous = np.inf, r.copy()
     for it in range(MAX_ITERATIONS):
         loops = lq_rates(A, B0, Bs, theta, to_r_eff(r))
-        if loops is None:
+        if loops is None and it == 0:
             raise ValueError("choc.max_loop_rate: the linearized LQ loop "
                              "has no stabilizing solution")
+        if loops is None:
+            # The raised weights left the Riccati equation's numerical
+            # reach (a chain of many light joints): keep the last weights
+            # it solved, short of the limit.
+            return previous, fastest, it
         fastest = max(float(np.abs(lam).max()) for lam, _, _ in loops)
         if fastest <= limit * (1.0 + TOLERANCE):
             return r, fastest, it
+        previous = r.copy()
         factor = np.ones(r.size)
         for lam, V, K in loops:
             for i in np.nonzero(np.abs(lam) > limit)[0]:
