@@ -40,8 +40,11 @@ def _finished(out):
     runs = out / "runs"
     if not runs.is_dir():
         return []
+    # Not the temporary folders: a kill between a run's metrics.json and
+    # its folder's rename leaves one, which the resume discards.
     return sorted(p.name for p in runs.iterdir()
-                  if (p / "metrics.json").exists())
+                  if not p.name.startswith(".")
+                  and (p / "metrics.json").exists())
 
 
 def test_sigkill_resume_rerun_refuse_force(tmp_path):
