@@ -223,15 +223,19 @@ def test_flop_counter_on_kernels_by_hand():
 
 
 def test_step_cost(setup):
-    """At least the Gauss-Newton normal matrix: 2 nw^2 flops per
-    extrapolation state (nz + nz (nz - 1) of them), and a sample the
-    schedule skips costs less. (The Cortex-M4F estimate against the
-    instructions measured on the target: test_firmware.py.)"""
+    """At least the Gauss-Newton normal matrix and its Cholesky factor: m
+    (m + 1) flops per extrapolation state for the m nonzero entries of its
+    Psi (nz at the nz states e_i, 2 nz - 1 at the nz (nz - 1) states
+    e_i +- e_j), and nw^3 / 3; a sample the schedule skips costs less.
+    (The Cortex-M4F estimate against the instructions measured on the
+    target: test_firmware.py.)"""
     config, model, _, _ = setup
     law = make_law(config, model)
     cost = step_cost(DiscreteChoc(law, law.riccati_weights(), T), samples=3)
     nz, nw = 2 * model.n, law.num_weights
-    assert cost["flops_per_step"] > 2 * nw * nw * (nz + nz * (nz - 1))
+    learner = (nz * nz * (nz + 1) + nz * (nz - 1) * (2 * nz - 1) * 2 * nz
+               + nw**3 / 3)
+    assert cost["flops_per_step"] > learner
     assert 0 < cost["flops_per_step_without_learner"] < (
-        cost["flops_per_step"] - 2 * nw * nw * (nz + nz * (nz - 1)))
+        cost["flops_per_step"] - learner)
     assert cost["python_step_median_us"] > 0

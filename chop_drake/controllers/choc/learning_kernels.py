@@ -16,7 +16,7 @@ The policy at the extrapolation states uses the same kernels as the law
 
 import math
 
-from chop_drake.jit import njit
+from chop_drake.jit import njit, njit_sums
 
 
 @njit
@@ -61,7 +61,7 @@ def lu_solve(A, b, n):
         b[i] = s / A[i, i]
 
 
-@njit
+@njit_sums
 def cholesky_solve(A, b, n, factor):
     """b <- A^-1 b for a symmetric positive definite A. With ``factor``, A
     is first overwritten by its Cholesky factor L (lower triangle), which a

@@ -1,0 +1,78 @@
+"""The Gauss-Newton learner's step against numpy's least squares, built
+independently from the Bellman residuals of each extrapolation state
+(ChocLaw.bellman_residual), and its sparse normal equations against the
+dense outer product."""
+
+import numpy as np
+import pytest
+
+from chop_drake.configuration import load_config
+from chop_drake.controllers.choc.gauss_newton import accumulate_normal
+from chop_drake.diagram import make_law
+from chop_drake.systems.arms.registry import make_model
+
+RNG = np.random.default_rng(11)
+
+
+def _law(name, dtype=np.float64):
+    config = load_config(data=f"robot: {{name: {name}}}")
+    return make_law(config, make_model(config.robot), dtype)
+
+
+def _jacobian(law, w):
+    """Rows Psi_x s_i s_j and residuals r_x at the extrapolation states."""
+    rows, res = [], []
+    for z in law.Zx:
+        r, _, psi = law.bellman_residual(z, w, law.Gc)
+        rows.append(psi * law.colscale)
+        res.append(r)
+    return np.array(rows), np.array(res)
+
+
+def test_sparse_normal_equations_are_the_outer_product():
+    nw = 40
+    psi = np.where(RNG.random(nw) < 0.3, RNG.standard_normal(nw), 0.0)
+    N, rhs = np.zeros((nw, nw)), np.zeros(nw)
+    accumulate_normal(psi, 0.7, N, rhs, np.empty(nw, np.int64),
+                      np.empty(nw))
+    accumulate_normal(2.0 * psi, -0.1, N, rhs, np.empty(nw, np.int64),
+                      np.empty(nw))
+    full = 5.0 * np.outer(psi, psi)
+    np.testing.assert_allclose(np.triu(N), np.triu(full), rtol=1e-15)
+    assert not np.tril(N, -1).any()  # the upper triangle only
+    np.testing.assert_allclose(rhs, -(0.7 - 0.2) * psi, rtol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["scorbot", "panda"])
+def test_step_is_the_regularized_least_squares_solution(name):
+    law = _law(name)
+    w = law.riccati_weights() * RNG.uniform(0.7, 1.3, law.num_weights)
+    J, r = _jacobian(law, w)
+    # At an extrapolation state most entries of Psi vanish exactly.
+    assert (J == 0.0).mean() > (0.5 if law.n == 7 else 0.2)
+    JtJ = J.T @ J
+    reg = law.c.gn_regularization / law.num_weights * np.trace(JtJ)
+    s = np.linalg.solve(JtJ + reg * np.eye(law.num_weights), -J.T @ r)
+    step = law.evaluate(law.q_init, np.zeros(law.n), law.q_init,
+                        np.zeros(law.n), w, H=law.model.mass_matrix(
+                            law.q_init))
+    expected = law.c.alpha * s * law.colscale
+    np.testing.assert_allclose(step.wdot, expected, rtol=1e-7,
+                               atol=1e-9 * np.abs(expected).max())
+    rel = np.sqrt(np.sum(r**2) / np.sum(
+        [law.bellman_residual(z, w, law.Gc)[1] ** 2 for z in law.Zx]))
+    np.testing.assert_allclose(step.bellman[1], rel, rtol=1e-10)
+
+
+def test_single_precision_step_is_the_plain_least_squares_solution():
+    """float32 (the STM32's) solves by QR, without the regularization."""
+    law = _law("scorbot")
+    law32 = _law("scorbot", np.float32)
+    w = law.riccati_weights() * RNG.uniform(0.7, 1.3, law.num_weights)
+    J, r = _jacobian(law, w)
+    s = np.linalg.lstsq(J, -r, rcond=None)[0]
+    step = law32.evaluate(law.q_init, np.zeros(3), law.q_init, np.zeros(3),
+                          w)
+    expected = law.c.alpha * s * law.colscale
+    np.testing.assert_allclose(step.wdot, expected, rtol=0,
+                               atol=2e-3 * np.abs(expected).max())
