@@ -8,6 +8,7 @@ tight run on the short scenario.
 
 import json
 import math
+import time
 
 import pytest
 
@@ -57,19 +58,29 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
     assert "us/eval" in capsys.readouterr().out
 
 
-def test_step_timing_replays_the_samples_that_ran():
-    """Each sample of a short zoh run replayed alone gives the recorded
-    output bit for bit; one record per sample (t = 0, T, ..., the run's
-    end), not the post-run step-cost replays."""
+@pytest.mark.parametrize("robot", ["scorbot", "planar2"])
+def test_step_timing_replays_the_samples_that_ran(robot):
+    """Each sample of a short zoh run replayed at the loop's clock gives
+    the recorded output bit for bit; one record per sample (t = 0, T, ...,
+    up to the run's end, whose event Drake does not take), not the
+    post-run step-cost replays. On the general
+    step (planar2) the learner's thread computed every learner sample's
+    step but the replay's first."""
     from chop_drake.configuration import load_config
     from chop_drake.studies.step_timing import step_timing
 
-    config = load_config(data="variant: zoh\nduration: 0.3\n"
-                              "parameter_change: null\n")
+    config = load_config(data=f"robot: {{name: {robot}}}\nvariant: zoh\n"
+                              "duration: 0.3\nparameter_change: null\n")
+    t0 = time.monotonic()
     row = step_timing(config)
     assert row["status"] == "ok"
-    assert row["samples"] == 31
+    assert row["samples"] == 30
     assert row["mismatches"] == 0
     assert row["budget_us"] == pytest.approx(1e4)
     assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
     assert 0 <= row["over_budget"] <= row["samples"]
+    assert row["paced"] and time.monotonic() - t0 > 0.29  # 30 samples, T
+    if robot == "scorbot":  # the fused kernel: no thread
+        assert row["learner_ahead"] is None
+    else:
+        assert row["learner_ahead"] == row["samples"] - 1

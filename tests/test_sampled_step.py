@@ -303,6 +303,9 @@ def test_the_step_kernel_knows_every_option():
         "extrapolation_states", "sampled_design", "sampled_damping",
         "sampled_design_loads",
         "learning_period", "learning_until", "learning_freeze_residual",
+        # Where the general step computes the learner (step_general and
+        # prefetch), not what it computes: the fused kernel has no thread.
+        "learning_thread",
         # The continuous critic's schedule: validation refuses it at zoh.
         "learning_interval"}
 

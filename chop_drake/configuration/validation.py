@@ -23,7 +23,9 @@ from chop_drake.configuration.scenario_checks import (
 )
 from chop_drake.configuration.schema import CONTROLLERS
 from chop_drake.controllers.choc.basis import num_weights
-from chop_drake.controllers.sampled.step import implementation_error
+from chop_drake.controllers.sampled.implementations import (
+    implementation_error,
+)
 from chop_drake.systems.arms.joints import ArmLoadError
 from chop_drake.systems.arms.registry import (
     MODEL_KINDS,

@@ -168,6 +168,12 @@ class ChocConfig:
     # learning_period T (forward Euler over the skipped samples); between
     # them the weights are held. 1: every sample.
     learning_period: int = 1
+    # The sampled controller's Gauss-Newton learner (variant zoh, any arm
+    # but the analytic Scorbot's fused step) computes its next step ahead
+    # in a second thread while the samples in between run: the same
+    # numbers bit for bit, the learner's cost off the sample's path
+    # (chop_drake.controllers.choc.prefetch). false: in the sample.
+    learning_thread: bool = True
     # The sampled learner stops for good at this time (s); null: never.
     learning_until: typing.Optional[float] = None
     # The sampled learner stops for good at the first sample where its

@@ -237,6 +237,11 @@ class ChocLaw:
         self._no_stack = (np.zeros((0, self.num_weights), dt), np.zeros(0, dt))
         self._zeros = np.zeros(n, dt)
 
+    @property
+    def kernel_constants(self):
+        """(Gc, cst, flags, Zx, AZx, colscale, PI, PJ): the kernels' args."""
+        return self._static
+
     # -- one evaluation --------------------------------------------------
     def evaluate(self, q, v, qr, qdr, w, ps=None, learn=True, stack=None,
                  H=None, Gc=None):

@@ -25,6 +25,12 @@ class LawStep:
     Psi = property(lambda s: s._get(6, 7))  # eq 39
     kappa = property(lambda s: float(s.packed[s._o[7]]))  # eq 39
 
+    def set_learner(self, wdot, residual):
+        """Writes a learner step computed elsewhere (prefetch.learner_rate)
+        where the evaluation's learner would have: w_dot and bellman[1]."""
+        self.packed[self._o[3]:self._o[4]] = wdot
+        self.packed[self._o[5] + 1] = residual
+
 
 def _vector(value, size, name):
     """A per-joint (size n) or per-state (size 2n) gain from a scalar, from

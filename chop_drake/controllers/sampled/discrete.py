@@ -254,9 +254,12 @@ class DiscreteChoc(LeafSystem):
             chi = {} if limits is None else dict(chi1=tuple(limits[2]),
                                                  chi2=tuple(limits[3]))
             hardware = StepHardware(implementation=impl, **chi)
+        # With a theta input the learner's input gain moves with the
+        # estimate at every sample: a step computed ahead would not match.
         kernel = SampledStep(self._law, self._period, self._delay, hardware,
                              delay_compensation=self._compensate,
-                             observer_gains=self._gains, fused=fused)
+                             observer_gains=self._gains, fused=fused,
+                             learner_thread=False if num_parameters else None)
         if limits is not None and not all(
                 np.allclose(a, b, rtol=1e-12, atol=0.0)
                 for a, b in zip(limits, kernel.limits(), strict=True)):

@@ -16,13 +16,13 @@ import math
 
 import numpy as np
 
+from chop_drake.controllers.choc.prefetch import LearnerPrefetch, applies
 from chop_drake.controllers.limits.saturation import inward, tau_a_band
 from chop_drake.controllers.sampled import step_kernel as sk
+from chop_drake.controllers.sampled.implementations import IMPLEMENTATIONS
 from chop_drake.controllers.sampled.step_general import general_step
 from chop_drake.systems.arms.scorbot import ScorbotModel
 from chop_drake.systems.hardware import GEAR_RATIO
-
-IMPLEMENTATIONS = ("python", "c")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,46 +82,6 @@ def supports(law):
     return unsupported(law) is None
 
 
-def implementation_error(config):
-    """(field, value, rule) of the first setting that forbids
-    ``hardware.implementation``, or None.
-
-    Args:
-        config: a completed Config.
-    """
-    from chop_drake.systems.arms.registry import is_scorbot, model_kind
-
-    impl = config.hardware.implementation
-    field = "hardware.implementation"
-    if impl not in IMPLEMENTATIONS:
-        return field, impl, f"must be one of {list(IMPLEMENTATIONS)}"
-    if impl == "python":
-        return None
-    c = config.choc
-    need = (
-        (config.variant != "zoh", "variant", config.variant, "zoh"),
-        (config.controller != "choc", "controller", config.controller,
-         "choc"),
-        (not config.hardware.float32, "hardware.float32",
-         config.hardware.float32, "true (the C step is float32; the stm32 "
-         "preset sets it)"),
-        (not (is_scorbot(config.robot)
-              and model_kind(config.robot) == "analytic"), "robot",
-         config.robot.name, "the analytic Scorbot (the step kernel's model)"),
-        (c.fpsi != "pd", "choc.fpsi", c.fpsi, "pd"),
-        (config.adaptation.kind != "none", "adaptation.kind",
-         config.adaptation.kind, "none (the estimator is not in the C step "
-         "yet)"),
-        (c.learning == "paper" and c.stack == "recorded", "choc.stack",
-         c.stack, "none with learning: paper (the recorded stack's SVDs "
-         "run on the host)"),
-    )
-    for bad, name, value, rule in need:
-        if bad:
-            return name, value, f"must be {rule} for {field}: c"
-    return None
-
-
 class SampledStep:
     """One control sample of ``law``: the stages, their constants and the
     layout of their vectors, for every RobotModel.
@@ -144,10 +104,14 @@ class SampledStep:
             for the sensed velocity.
         fused: run the fused kernel (True: the law must be supported;
             None: whenever it is; False: the general sequencer).
+        learner_thread: the general sequencer's learner computes ahead
+            in a thread (prefetch.LearnerPrefetch) where that applies
+            (None: the law's choc.learning_thread).
     """
 
     def __init__(self, law, sample_period, delay_samples=0, hardware=None,
-                 delay_compensation=False, observer_gains=None, fused=None):
+                 delay_compensation=False, observer_gains=None, fused=None,
+                 learner_thread=None):
         why = unsupported(law)
         if fused and why is not None:
             raise ValueError(why)
@@ -177,6 +141,11 @@ class SampledStep:
         self.kernel = sk.sampled_step if self.fused else None
         self.constants = self._constants()
         self.recording = None
+        thread = (law.c.learning_thread if learner_thread is None
+                  else learner_thread)
+        # The learner's thread (general sequencer only; None: none).
+        self.prefetch = (LearnerPrefetch(law) if thread and not self.fused
+                         and applies(law) else None)
         self._c = None
         if hw.implementation == "c":
             from chop_drake.codegen import host_step

@@ -9,7 +9,10 @@ analytic Scorbot's ``dynamics_into``, :func:`general_step` evaluates
 which runs :func:`choc_kernels.evaluate` (the fused kernel's call) and also
 takes what the fused kernel does not: the paper learner's recorded stack
 (its (Psi, kappa) rows), the adaptive CHOC's input gain ``Gc`` and the
-F_psi term of fpsi other than pd.
+F_psi term of fpsi other than pd. With the step's ``prefetch`` (a
+:class:`~chop_drake.controllers.choc.prefetch.LearnerPrefetch`), each
+learner sample hands its updated weights to the learner's thread and the
+next one takes the step computed there.
 """
 
 import numpy as np
@@ -74,10 +77,20 @@ def general_step(step, state, inp, out, Gc=None, stack=None):
                    qddr)
     H, h = dynamics(q, v)
     learn = learner_runs(state, hw, hflags, n, nw)
+    prefetch = step.prefetch
+    ahead = (prefetch.take(state[:nw], Gc) if learn and prefetch is not None
+             else None)
     s = law.evaluate(q, v, qr, qdr, state[:nw], ps=state[nw:nw + n],
-                     learn=learn != 0, stack=stack, H=H, Gc=Gc)
+                     learn=learn != 0 and ahead is None, stack=stack, H=H,
+                     Gc=Gc)
+    if ahead is not None:
+        s.set_learner(*ahead)
     ta = law.tau_a(q, v, qr, qdr, qddr, s.mu[n:], s.psi_star_dot, s.fex,
                    dynamics=(H, h))
     advance_state(state, out, s.packed, ta, learn, hw, hflags, n, nw)
     drive(out, hw, hflags, n)
+    if learn and prefetch is not None:
+        # The weights the next learner sample will find (unless the
+        # schedule stops it first).
+        prefetch.submit(state[:nw], Gc)
     return s, qr, qdr
