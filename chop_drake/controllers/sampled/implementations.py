@@ -2,6 +2,8 @@
 forbid the generated C one (a check of the configuration, run before any
 system is built)."""
 
+from chop_drake.systems.arms.registry import is_scorbot, model_kind
+
 IMPLEMENTATIONS = ("python", "c")
 
 
@@ -12,8 +14,6 @@ def implementation_error(config):
     Args:
         config: a completed Config.
     """
-    from chop_drake.systems.arms.registry import is_scorbot, model_kind
-
     impl = config.hardware.implementation
     field = "hardware.implementation"
     if impl not in IMPLEMENTATIONS:
