@@ -116,3 +116,14 @@ def test_one_learner_thread_serves_every_diagram_of_the_process():
     names = [t.name for t in threading.enumerate()
              if t.name.startswith("choc-learner")]
     assert len(names) == 1
+
+
+def test_a_copy_starts_without_the_pending_step():
+    import copy
+
+    law = _law("robot: {name: planar2}")
+    w = law.riccati_weights()
+    ahead = LearnerPrefetch(law)
+    ahead.submit(w)
+    twin = copy.copy(ahead)  # a pending Future (its lock) does not copy
+    assert twin.take(w) is None and ahead.take(w) is not None

@@ -76,8 +76,9 @@ class LearnerPrefetch:
             raise ValueError("the learner's step depends on more than the "
                              "weights: no step can be computed ahead")
         self._law = law
-        self._key = None
-        self._future = None
+        # (key, future) of the pending step, read and replaced as one
+        # (a diagram simulated from two Python threads shares it).
+        self._pending = None
         # Lookups answered by the thread, and those it had not computed.
         self.hits = 0
         self.misses = 0
@@ -91,24 +92,25 @@ class LearnerPrefetch:
         """Starts computing the learner's step at weights w (a copy is
         taken); a request for the pending weights is not repeated."""
         key = self._key_of(w, Gc)
-        if key == self._key:
+        pending = self._pending
+        if pending is not None and pending[0] == key:
             return
         w = np.array(w, copy=True)
         Gc = None if Gc is None else np.array(Gc, copy=True)
-        self._key = key
-        self._future = _pool().submit(learner_rate, self._law, w, Gc)
+        self._pending = (key, _pool().submit(learner_rate, self._law, w, Gc))
 
     def take(self, w, Gc=None):
         """(w_dot, residual) computed ahead for exactly these weights and
         input gain (waiting for the thread if needed), or None."""
-        if self._future is None or self._key_of(w, Gc) != self._key:
+        pending = self._pending
+        if pending is None or self._key_of(w, Gc) != pending[0]:
             self.misses += 1
             return None
         self.hits += 1
-        return self._future.result()
+        return pending[1].result()
 
     def __getstate__(self):
         # A pending computation does not pickle: a copy starts without one.
         state = dict(self.__dict__)
-        state.update(_key=None, _future=None)
+        state["_pending"] = None
         return state
