@@ -127,7 +127,7 @@ def main(args):
         duration = float(getattr(args, "step_duration", 120.0))
         report["step_timing"] = step_timing.panda_1khz(duration)
         print(f"the Panda's sampled step at 1 ms, each of its samples "
-              f"replayed alone ({duration:g} s):")
+              f"replayed at the loop's clock ({duration:g} s):")
         step_timing.print_rows(report["step_timing"])
         report["machine_after"] = machine_info()
         return _write(report, out_path)
