@@ -31,7 +31,7 @@ def accumulate_normal(psi, r, N, rhs, idx, vals):
     every basis pair k = (i, j) that touches neither: 2 nz - 1 of the nw
     entries are left (27 of 105 at n = 7). idx, vals (nw) are scratch."""
     m = 0
-    for k in range(psi.shape[0]):  # branch-free: the pattern is irregular
+    for k in range(psi.shape[0]):  # the nonzero entries, compacted
         idx[m] = k
         vals[m] = psi[k]
         m += 1 if psi[k] != 0.0 else 0
