@@ -88,10 +88,10 @@ def test_closed_loop_is_the_same_with_and_without_the_thread(period):
         ahead = _step(handles).prefetch
         if thread:
             # Every learner sample of the run but the first took the
-            # thread's step (the step-cost estimate after the run replays
-            # one state, whose lookups miss).
-            runs = int(round(1.0 / 0.002)) // period + 1
-            assert ahead.hits >= runs - 2
+            # thread's step; the step-cost estimate after the run times
+            # the step without the thread.
+            runs = int(round(1.0 / 0.002)) // period
+            assert ahead.hits >= runs - 2 and ahead.misses <= 2
         else:
             assert ahead is None
     for key in ("delta", "tau_cmd", "weights", "bellman_error"):

@@ -264,10 +264,18 @@ def step_cost(controller, samples=200, learner_runs=None,
              if learning else quiet)
     x = np.concatenate([q, v])
     times = []
-    for k in range(samples):
-        start = time.perf_counter()
-        controller.step(xd, x, *ref, sample=k + 1)
-        times.append(time.perf_counter() - start)
+    # The step with its learner in it: each timed call replays the same
+    # state, so a step the learner's thread computed ahead for the next
+    # weights would never be used, only compete with the timed calls.
+    step = controller.sampled_step
+    ahead, step.prefetch = step.prefetch, None
+    try:
+        for k in range(samples):
+            start = time.perf_counter()
+            controller.step(xd, x, *ref, sample=k + 1)
+            times.append(time.perf_counter() - start)
+    finally:
+        step.prefetch = ahead
     cycles = flops * CYCLES_PER_FLOP
     out = {
         "flops_per_step": int(flops),
