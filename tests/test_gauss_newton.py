@@ -1,13 +1,16 @@
 """The Gauss-Newton learner's step against numpy's least squares, built
 independently from the Bellman residuals of each extrapolation state
-(ChocLaw.bellman_residual), and its sparse normal equations against the
-dense outer product."""
+(ChocLaw.bellman_residual), its sparse normal equations against the
+dense outer product, and the series tanh of the policy against libm's."""
+
+import math
 
 import numpy as np
 import pytest
 
 from chop_drake.configuration import load_config
 from chop_drake.controllers.choc.gauss_newton import accumulate_normal
+from chop_drake.controllers.choc.value import TANH_SERIES, tanh_small
 from chop_drake.diagram import make_law
 from chop_drake.systems.arms.registry import make_model
 
@@ -41,6 +44,17 @@ def test_sparse_normal_equations_are_the_outer_product():
     np.testing.assert_allclose(np.triu(N), np.triu(full), rtol=1e-15)
     assert not np.tril(N, -1).any()  # the upper triangle only
     np.testing.assert_allclose(rhs, -(0.7 - 0.2) * psi, rtol=1e-15)
+
+
+def test_series_tanh_is_libm_tanh_to_an_ulp():
+    x = np.concatenate([np.linspace(-TANH_SERIES, TANH_SERIES, 20001),
+                        [1e-300, -5e-324, 0.0, TANH_SERIES * (1 - 1e-16)]])
+    got = np.array([tanh_small(a) for a in x])
+    want = np.tanh(x)
+    assert np.all(np.abs(got - want) <= np.spacing(np.abs(want)))
+    # Beyond the series' range it is libm's tanh itself.
+    for a in (TANH_SERIES, -TANH_SERIES, 0.3, -7.0):
+        assert tanh_small(a) == math.tanh(a)
 
 
 @pytest.mark.parametrize("name", ["scorbot", "panda"])

@@ -189,7 +189,7 @@ def evaluate(q, v, qr, qdr, w, ps0, has_ps, learn, H, Gc, fex, cst, flags,
     VZ = np.empty(nz, dtype=dt)
     arg = np.empty(nz, dtype=dt)
     policy(out[o_z:o_z + nz], P, G, cst, n, VZ, arg, out[o_mu:o_mu + nz],
-           out[o_d:o_d + n])
+           out[o_d:o_d + n], False)
     for i in range(n):
         out[o_mu + i] = ps[i]  # the fixed point of eq 7 (Newton's tol)
     # Z_dot of eq 12 (Zd) and its disturbance-free part (Zn, for psi*_dot).

@@ -338,7 +338,7 @@ class ChocLaw:
                           np.empty(n))
         kn.policy(_as(Z, np.float64), self.basis.weights_to_matrix(
             _as(w, np.float64)), _as(G, np.float64), self.cst.astype(float),
-            n, VZ, arg, mu, d)
+            n, VZ, arg, mu, d, False)
         return mu, d, arg
 
     def bellman_residual(self, Z, w, G):

@@ -19,6 +19,7 @@ from chop_drake.controllers.choc.layout import (
     C_VR,
     C_VS,
     F_PRINTED,
+    F_SOLVER,
     S_CUT,
     S_DD,
     S_RHO,
@@ -35,13 +36,34 @@ def logcosh(a):
     return a + math.log(1.0 + math.exp(-2.0 * a)) - _LOG2
 
 
+# Below this |x|, tanh_small takes tanh's Taylor series to x^5: the next
+# term, 17 x^7 / 315, is below 4e-18 of tanh x there, under a 30th of
+# float64's half-ulp, and the series costs a tenth of libm's tanh. The
+# float64 Gauss-Newton learner's extrapolation states all lie there (their
+# tanh arguments stay within the cost's cut, 2e-3, of a0): 14 tanh per
+# state at n = 7, 196 states per learner step.
+TANH_SERIES = 2e-3
+
+
 @njit_inline
-def mu_of(delta, vs, vr, T):
+def tanh_small(x):
+    """tanh x, by its Taylor series where |x| < TANH_SERIES."""
+    if abs(x) < TANH_SERIES:
+        x2 = x * x
+        return x * (1.0 + x2 * (2.0 / 15.0 * x2 - 1.0 / 3.0))
+    return math.tanh(x)
+
+
+@njit_inline
+def mu_of(delta, vs, vr, T, series):
     """mu_k = varrho - varsigma tanh(a0 + delta) without the cancellation of
     varrho against varsigma tanh(a0) near Z = 0 (tanh addition formula,
-    T = tanh a0), kept inside [nu1, nu2]. Scalars only: an array passed
-    into an inlined kernel costs two atomic reference counts."""
-    t = math.tanh(delta)
+    T = tanh a0), kept inside [nu1, nu2]; with ``series``, tanh delta by
+    :func:`tanh_small` (the learner's extrapolation states), else libm's
+    (the law's own point, whose numbers stay those of every earlier
+    release). Scalars only: an array passed into an inlined kernel costs
+    two atomic reference counts."""
+    t = tanh_small(delta) if series else math.tanh(delta)
     mu = (vr - vs * T) - vs * (1.0 - T * T) * t / (1.0 + T * t)
     return min(max(mu, vr - vs), vr + vs)
 
@@ -80,12 +102,12 @@ def cost(arg, mu, cst, n, printed):
 
 
 @njit_inline
-def policy(z, P, G, cst, n, VZ, arg, mu, d):
+def policy(z, P, G, cst, n, VZ, arg, mu, d, series):
     """The policy at Z = z (nz): V_Z = 2 P z, the tanh arguments arg of
     eq 35 (u = B^T V_Z with B = [I 0; -diag(k4b) G], G = diag(cb) H^-1 of
     eq 12, times 1/(2 gain r), plus a0), mu* = varrho - varsigma tanh(arg)
     (eq 35) and d_hat = -G^T V_Z,psi / dden (eq 36). Fills VZ, arg, mu
-    (nz) and d (n)."""
+    (nz) and d (n); ``series``: tanh as :func:`mu_of` takes it."""
     nz = 2 * n
     for i in range(nz):
         s = 0.0
@@ -103,7 +125,7 @@ def policy(z, P, G, cst, n, VZ, arg, mu, d):
             delta = u * cst[C_GI * n + k]
             arg[k] = delta + cst[C_A0 * n + k]
             mu[k] = mu_of(delta, cst[C_VS * n + k], cst[C_VR * n + k],
-                          cst[C_TA0 * n + k])
+                          cst[C_TA0 * n + k], series)
             u = s
         d[i] = s * dd
 
@@ -138,7 +160,9 @@ def residual_at(z, w, P, G, Az, cst, flags, PI, PJ, n, psi, VZ, arg, mu, d,
     Z_dot = A z + B mu* + D d_hat (eq 12, A z given as Az): fills Psi (nw);
     returns (residual, kappa) (:func:`bellman`). VZ, arg, mu, Zd (nz) and
     d (n) are scratch space."""
-    policy(z, P, G, cst, n, VZ, arg, mu, d)
+    # The series in float64 only: float32 (the STM32's step, whose C calls
+    # tanhf) keeps libm's tanh.
+    policy(z, P, G, cst, n, VZ, arg, mu, d, flags[F_SOLVER] == 0)
     for i in range(n):
         s = 0.0
         for j in range(n):
