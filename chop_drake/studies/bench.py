@@ -162,7 +162,10 @@ def main(args):
               f" {r['extrapolation_states']:4d} extrapolation states, "
               f"{r['us_per_law_evaluation']:9.1f} with the learner, "
               f"{r['us_per_law_evaluation_without_learner']:7.1f} without,"
-              f" {r['us_per_model_dynamics']:6.1f} per model dynamics")
+              f" {r['us_per_model_dynamics']:6.1f} per model dynamics"
+              + ("" if r["us_per_plant_dynamics"] is None else
+                 f" ({r['us_per_plant_dynamics']:.1f} by the plant's "
+                 "calls)"))
     print(f"  fitted cost ~ n^p: p = {exponents['with_learner']:.2f} with "
           f"the learner, {exponents['without_learner']:.2f} without")
     report["loop_rates"] = loop_rate_rows()

@@ -261,6 +261,13 @@ def _exponent(ns, costs):
     return float(np.polyfit(np.log(ns), np.log(costs), 1)[0])
 
 
+def _dynamics_us(model, q, v, calls=500):
+    """us per model.dynamics(q, v), q moving by 1e-6 rad per call (the
+    plant caches its kinematics for an unchanged q), best of 5."""
+    qs = q + 1e-6 * np.arange(calls)[:, None]
+    return _time_calls(lambda i: model.dynamics(qs[i % calls], v), calls)
+
+
 def law_cost_by_joints(n_calls=2000):
     """us per law evaluation against the number of joints, with the
     Gauss-Newton learner (at its nz^2 extrapolation states) and without it
@@ -305,16 +312,18 @@ def law_cost_by_joints(n_calls=2000):
                     lambda i, law=law, q=q, v=v, w=w, H=H, z=z, learn=learn:
                     law.evaluate(q, v, law.q_init, z, w, H=H, learn=learn),
                     calls)
-            t0 = time.perf_counter()
-            for _ in range(200):
-                law.model.dynamics(q, v)
+            model = law.model
+            chain = getattr(model, "chain_reason", "") is None
             rows.append({
                 "arm": name, "n": n, "weights": law.num_weights,
                 "extrapolation_states": int(law.Zx.shape[0]),
                 "us_per_law_evaluation": per[True],
                 "us_per_law_evaluation_without_learner": per[False],
-                "us_per_model_dynamics":
-                    1e6 * (time.perf_counter() - t0) / 200,
+                "us_per_model_dynamics": _dynamics_us(model, q, v),
+                # The plant's own calls, where the chain kernels replace
+                # them (systems/arms/chain.py); else None.
+                "us_per_plant_dynamics": _dynamics_us(
+                    model.without_chain(), q, v) if chain else None,
             })
     ns = [r["n"] for r in rows]
     exponents = {

@@ -5,7 +5,12 @@ SDF: H from ``CalcMassMatrix`` (reflected rotor inertia included, from the
 ``drake:rotor_inertia`` and ``drake:gear_ratio`` actuator tags), C v from
 ``CalcBiasTerm`` and G = -``CalcGravityGeneralizedForces``. MultibodyPlant
 has no Coulomb joint friction, so the friction of
-:mod:`chop_drake.systems.arms.base` is added outside it.
+:mod:`chop_drake.systems.arms.base` is added outside it. Where the plant
+is a serial chain of the controlled revolute joints (every shipped
+multibody arm), H and C v + G come instead from the numba kernels of
+:mod:`chop_drake.systems.arms.chain`, built from the same context's
+parameters (equal to the plant's calls to round-off, several times
+faster); :attr:`MultibodyModel.chain_reason` says why not otherwise.
 
 Controller coordinates: delta = T q for a constant invertible T (the
 Scorbot's URDF elbow angle is relative, delta_3 = q_2 + q_3); T = I for
@@ -26,6 +31,7 @@ of mass fixed), every rotor inertia and the friction by one factor:
 :func:`scale_parameters` sets that in a context of the plant.
 """
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -34,6 +40,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from chop_drake.systems.arms.base import Friction, FrictionConfig, RobotModel
+from chop_drake.systems.arms.chain import chain_dynamics, chain_tables
 from chop_drake.systems.arms.joints import (
     ArmLoadError,
     add_arm,
@@ -136,6 +143,7 @@ class MultibodyModel(RobotModel):
         found, self._velocity_indices, self.actuation_matrix = arm_joints(
             plant, instance)
         self.n = n = len(found)
+        self._joints = found
         self._whole = instance is None or n == plant.num_velocities()
         self.joint_names = tuple(j.name() for j in found)
         scope = () if instance is None else (instance,)
@@ -183,6 +191,9 @@ class MultibodyModel(RobotModel):
                              nominal_parameters(plant, instance), load_factor)
         # The parameters the model was built with (initial_mass_matrix).
         self._initial_context = self.context.Clone()
+        # The chain kernels' constants, or why the plant's calls are used
+        # (None: not looked at yet).
+        self._chain = None
 
     # -- the instance's rows of the plant's vectors -------------------------
     @property
@@ -236,7 +247,40 @@ class MultibodyModel(RobotModel):
         """A joint-space covector (generalized force) in delta coordinates."""
         return x if self._identity else self._Ti.T @ x
 
+    @property
+    def chain_reason(self):
+        """None when H and C v + G come from the chain kernels, else why
+        they come from the plant's calls (a string)."""
+        chain = self._chain_tables()
+        return chain if isinstance(chain, str) else None
+
+    def without_chain(self):
+        """A copy of this model (sharing its plant and context) that takes
+        H and C v + G from the plant's calls: the chain kernels' baseline
+        (``chop-drake bench``)."""
+        other = copy.copy(self)
+        other._chain = "without_chain(): the plant's calls"
+        return other
+
+    def _chain_tables(self):
+        if self._chain is None:
+            self._chain = ("the controller coordinates are not the plant's"
+                           if not self._identity else chain_tables(
+                               self.plant, self.context, self._joints))
+        return self._chain
+
+    def _chain_call(self, q, v, H, h, gravity=True):
+        E, p, axis, mass, mc, Io, g, reflected = self._chain
+        chain_dynamics(np.ascontiguousarray(q, dtype=float),
+                       np.ascontiguousarray(v, dtype=float), E, p, axis,
+                       mass, mc, Io, g if gravity else np.zeros(3),
+                       reflected, H, h)
+
     def mass_matrix(self, q):
+        if not isinstance(self._chain_tables(), str):
+            H = np.empty((self.n, self.n))
+            self._chain_call(q, np.zeros(self.n), H, np.empty(0))
+            return H
         self._set(q)
         M = self.joint_block(self.plant.CalcMassMatrix(self.context))
         return M if self._identity else self._Ti.T @ M @ self._Ti
@@ -251,6 +295,10 @@ class MultibodyModel(RobotModel):
         return M if self._identity else self._Ti.T @ M @ self._Ti
 
     def bias(self, q, v, gravity=True):
+        if not isinstance(self._chain_tables(), str):
+            h = np.empty(self.n)
+            self._chain_call(q, v, np.empty((0, 0)), h, gravity)
+            return h
         self._set(q, v)
         h = self.plant.CalcBiasTerm(self.context)
         if gravity:
@@ -258,6 +306,10 @@ class MultibodyModel(RobotModel):
         return self._to_delta(self.joint_rows(h))
 
     def dynamics(self, q, v):
+        if not isinstance(self._chain_tables(), str):
+            H, h = np.empty((self.n, self.n)), np.empty(self.n)
+            self._chain_call(q, v, H, h)
+            return H, h + self.friction(v)
         H = self.mass_matrix(q)
         self.set_joint_velocities(
             self.context,
@@ -319,6 +371,9 @@ class MultibodyModel(RobotModel):
             return
         lumped.apply(theta, self.context)
         self._theta = theta
+        # Read again from the context at the next call (the adaptive CHOC
+        # moves theta at every sample: it keeps the plant's calls).
+        self._chain = "the parameters moved from the model's"
 
     def regressor(self, q, v):
         """(Yp, Yr): H v = Yp theta, -C^T v + G + F = Yr theta."""
