@@ -145,6 +145,19 @@ def test_plants_off_the_chain_keep_the_plants_calls():
     assert "prismatic" in _model(_user_plant(urdf)).chain_reason
 
 
+def test_a_chain_without_gravity_keeps_the_plants_calls():
+    plant = MultibodyPlant(0.0)
+    (instance,) = make_parser(plant).AddModelsFromString(
+        _random_chain_urdf(3), "urdf")
+    plant.gravity_field().set_enabled(instance, False)
+    plant.Finalize()
+    model = _model(plant)
+    assert "gravity" in model.chain_reason
+    q = RNG.uniform(-1, 1, model.n)
+    _, h = _plant_terms(model, q, np.zeros(model.n))
+    np.testing.assert_array_equal(model.bias(q, np.zeros(model.n)), h)
+
+
 def test_moved_parameters_keep_the_plants_calls():
     model = make_model(load_config(data="robot: {name: planar2}").robot)
     assert model.chain_reason is None

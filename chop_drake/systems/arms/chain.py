@@ -189,6 +189,11 @@ def chain_tables(plant, context, joints):
     covered.add(world.index())
     if len(covered) != plant.num_bodies():
         return "the plant has bodies off the chain"
+    gravity = plant.gravity_field()
+    for group in groups:
+        for index in group:
+            if not gravity.is_enabled(plant.get_body(index).model_instance()):
+                return "gravity is disabled for a model instance of the chain"
     E, p = np.empty((n, 3, 3)), np.empty((n, 3))
     axis, mass = np.empty((n, 3)), np.empty(n)
     mc, Io = np.empty((n, 3)), np.empty((n, 3, 3))
