@@ -2,13 +2,14 @@
 kernels: its H(q) and h(q, v) = C(q, v) v + G(q) without a call into the
 plant.
 
-A sampled CHOC step on a MultibodyPlant arm spends about half of its time
-in the plant's ``CalcMassMatrix``, ``CalcBiasTerm`` and
-``CalcGravityGeneralizedForces`` and their Python bindings (about 25-40 us
-of a 75 us step for the Panda); the kernels here take 2-4 us for both.
-They are the recursive Newton-Euler algorithm (Luh, Walker and Paul, "On-
-Line Computational Schemes for Mechanical Manipulators", J. Dyn. Sys.,
-Meas., Control 102(2), 1980) in the joints' own frames:
+The controller's model evaluates H and h at every sample (and every
+derivative evaluation); through the plant's ``CalcMassMatrix``,
+``CalcBiasTerm`` and ``CalcGravityGeneralizedForces`` and their Python
+bindings that is 23.4 us for the Panda, through these kernels 9.6 us, the
+friction and the Python call included (``chop-drake bench --quick``). They
+are the recursive Newton-Euler algorithm (Luh, Walker and Paul, "On-Line
+Computational Schemes for Mechanical Manipulators", J. Dyn. Sys., Meas.,
+Control 102(2), 1980) in the joints' own frames:
 
 - frame k is joint k's frame on its child body (M_k), whose origin lies on
   the joint axis a_k; in frame k - 1 it sits at p_k with orientation
