@@ -338,3 +338,31 @@ def test_single_precision_clip_stays_inside_the_bounds():
         chi2 = table[b + sk.B_CHI2 * n:b + (sk.B_CHI2 + 1) * n]
         assert np.all(chi1.astype(float) >= -0.8)
         assert np.all(chi2.astype(float) <= 0.9)
+
+
+@pytest.mark.parametrize("period, every", [
+    (0.01, 1), (0.001, 10), (0.005, 2), (0.02, 1), (0.0005, 20)])
+def test_the_default_learner_runs_at_a_fixed_rate(period, every):
+    """choc.learning_period: null (the default) is the samples in 10 ms,
+    at least 1; an explicit period is kept."""
+    config = load_config(data=f"variant: zoh\nsample_period: {period}\n")
+    law = _law(config)
+    assert SampledStep(law, period).learning_period == every
+    law.c.learning_period = 3
+    assert SampledStep(law, period).learning_period == 3
+
+
+def test_the_fixed_rate_is_the_explicit_period_closed_loop():
+    """At 1 ms the default schedule is learning_period: 10, sample for
+    sample; learning_period: 1 is another run (the learner at every
+    sample)."""
+    logs = {}
+    for choc in ("{}", "{learning_period: 10}", "{learning_period: 1}"):
+        config = load_config(data=(
+            "robot: {name: planar2}\nvariant: zoh\nsample_period: 0.001\n"
+            f"duration: 0.2\nparameter_change: null\nchoc: {choc}\n"))
+        result = simulate(config)
+        assert result.status == "ok", result.reason
+        logs[choc] = result.log["weights"]
+    np.testing.assert_array_equal(logs["{}"], logs["{learning_period: 10}"])
+    assert not np.array_equal(logs["{}"], logs["{learning_period: 1}"])

@@ -12,6 +12,7 @@ from chop_drake.configuration.checks import fail as _fail
 from chop_drake.configuration.checks import positive as _positive
 from chop_drake.configuration.checks import vector as _vector
 from chop_drake.controllers.choc.basis import num_weights
+from chop_drake.controllers.choc.config import learner_period
 from chop_drake.controllers.choc.sizing import NU_FRACTION, SCORBOT_NU
 from chop_drake.controllers.limits.saturation import BANDS, tau_a_band
 
@@ -93,9 +94,11 @@ def validate_choc(config, n):
         _fail("choc.sampled_design_loads", [], "must name a load factor")
     for i, f in enumerate(c.sampled_design_loads):
         _positive(f"choc.sampled_design_loads[{i}]", f)
-    if not (isinstance(c.learning_period, int) and c.learning_period >= 1):
+    if c.learning_period is not None and not (
+            isinstance(c.learning_period, int) and c.learning_period >= 1):
         _fail("choc.learning_period", c.learning_period,
-              "must be an integer >= 1 (samples between learner steps)")
+              "must be an integer >= 1 (samples between learner steps), or "
+              "null (the samples in 10 ms)")
     if not 0.0 <= c.learning_interval < math.inf:
         _fail("choc.learning_interval", c.learning_interval,
               "must be a finite time >= 0 (s; 0: at every evaluation)")
@@ -103,9 +106,13 @@ def validate_choc(config, n):
             math.isfinite(c.learning_until) and c.learning_until >= 0):
         _fail("choc.learning_until", c.learning_until,
               "must be a finite time >= 0 (s), or null")
-    gn_step = c.alpha * c.learning_period * config.sample_period
     if (c.learning == "gauss_newton" and config.variant == "zoh"
-            and isinstance(c.learning_period, int) and gn_step >= 2.0):
+            and config.sample_period > 0):
+        gn_step = (c.alpha * learner_period(c, config.sample_period)
+                   * config.sample_period)
+    else:
+        gn_step = 0.0
+    if gn_step >= 2.0:
         _fail("choc.learning_period", c.learning_period,
               f"the Gauss-Newton step alpha * learning_period * "
               f"sample_period = {gn_step:g} must be < 2 (above it the "
@@ -118,9 +125,10 @@ def validate_choc(config, n):
               "the continuous critic's learner schedule: the sampled "
               "controller (variant zoh) has learning_period instead")
     if config.variant != "zoh":
-        for name, off in (("learning_period", 1), ("learning_until", None),
-                          ("learning_freeze_residual", None)):
-            if getattr(c, name) != off:
+        for name, off in (("learning_period", (None, 1)),
+                          ("learning_until", (None,)),
+                          ("learning_freeze_residual", (None,))):
+            if getattr(c, name) not in off:
                 _fail(f"choc.{name}", getattr(c, name),
                       "a schedule of the sampled learner: needs variant: "
                       "zoh")

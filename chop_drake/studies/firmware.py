@@ -160,7 +160,7 @@ def measure(config, out_dir, steps=200, timeout=120.0):
             "delay_samples": step.delay,
             "delay_compensation": step.compensate,
             "velocity_observer": step.gains is not None,
-            "learning_period": step.law.c.learning_period,
+            "learning_period": step.learning_period,
             "encoder_counts": step.hardware.encoder_counts,
             "finite_difference": step.hardware.finite_difference,
             "pwm_bits": step.hardware.pwm_bits,

@@ -12,8 +12,9 @@ the samples as it would on the robot. Each replayed output is compared
 with the recorded one (bit for bit), so the timed computation is the one
 that ran. ``chop-drake bench --step-timing`` prints it for the Panda at
 1 ms (``robot: {name: panda}``, ``variant: zoh``, ``sample_period:
-0.001``) with the learner at every sample and every 10th, with and
-without its thread.
+0.001``) with the default learner schedule (``learning_period: null``:
+every 10 ms, so every 10th sample) and with the learner at every sample,
+with and without its thread.
 """
 
 import time
@@ -28,8 +29,9 @@ from chop_drake.controllers.sampled.step_layout import (
 from chop_drake.simulation import build_checked, simulate
 
 PANDA_1KHZ = "robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n"
-# The learner schedules compared (choc.learning_period, samples).
-LEARNING_PERIODS = (1, 10)
+# The learner schedules compared (choc.learning_period; None: the default,
+# every 10 ms).
+LEARNING_PERIODS = (None, 1)
 
 
 def step_timing(config, paced=True):
@@ -85,6 +87,10 @@ def step_timing(config, paced=True):
         # Learner samples of the replay that took the thread's step (None:
         # no thread).
         "learner_ahead": None if ahead is None else ahead.hits - hits,
+        # The learner's period in samples, and whether one call ran the
+        # sample (step_chain).
+        "learning_every": step.learning_period,
+        "one_call": bool(step.chain or step.fused),
         "status": result.status,
         "sim_wall_s": float(result.wall_time_s),
         "duration_s": float(config.duration),
@@ -99,7 +105,8 @@ def panda_1khz(duration, periods=LEARNING_PERIODS):
     for period in periods:
         for thread in (True, False):
             config = load_config(data=PANDA_1KHZ + (
-                f"duration: {duration}\nchoc: {{learning_period: {period}, "
+                f"duration: {duration}\nchoc: {{learning_period: "
+                f"{'null' if period is None else period}, "
                 f"learning_thread: {str(thread).lower()}}}\n"))
             rows.append({"learning_period": period, "learning_thread": thread,
                          **step_timing(config)})
@@ -113,7 +120,9 @@ def print_rows(rows):
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ahead = "-" if r["learner_ahead"] is None else r["learner_ahead"]
-        print(f"| {r['learning_period']} | "
+        period = ("null" if r["learning_period"] is None
+                  else r["learning_period"])
+        print(f"| {period} (every {r['learning_every']}) | "
               f"{str(r['learning_thread']).lower()} | {r['samples']} | "
               f"{r['median_us']:.0f} | {r['p99_us']:.0f} | "
               f"{r['max_us']:.0f} | {r['over_budget']} | {ahead} | "

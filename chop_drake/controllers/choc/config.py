@@ -15,6 +15,8 @@ import dataclasses
 import typing
 
 PRESETS = ("default", "paper")
+# The sampled learner's interval (s) when choc.learning_period is null.
+LEARNER_INTERVAL = 0.01
 
 
 @dataclasses.dataclass
@@ -166,8 +168,11 @@ class ChocConfig:
     # The sampled learner's schedule (variant zoh). The learner runs every
     # learning_period samples and then takes a weight step of
     # learning_period T (forward Euler over the skipped samples); between
-    # them the weights are held. 1: every sample.
-    learning_period: int = 1
+    # them the weights are held. 1: every sample. null: a fixed rate, the
+    # samples in LEARNER_INTERVAL = 10 ms (at least 1): every sample at the
+    # paper's T = 10 ms, every 10th at 1 kHz (docs/readings.md
+    # #learning-schedule).
+    learning_period: typing.Optional[int] = None
     # The sampled controller's Gauss-Newton learner (variant zoh, any arm
     # but the analytic Scorbot's fused step) computes its next step ahead
     # in a second thread while the samples in between run: the same
@@ -227,3 +232,17 @@ def preset(name):
             sampled_design="hold",
         )
     raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
+
+
+def learner_period(options, sample_period):
+    """The sampled learner's period in samples: ``options.learning_period``,
+    or for null the samples in LEARNER_INTERVAL, at least 1 (1 at the
+    paper's T = 10 ms, 10 at 1 ms).
+
+    Args:
+        options: a ChocConfig.
+        sample_period: T (s).
+    """
+    if options.learning_period is not None:
+        return int(options.learning_period)
+    return max(1, int(round(LEARNER_INTERVAL / sample_period)))

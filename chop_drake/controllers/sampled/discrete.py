@@ -169,7 +169,6 @@ class DiscreteChoc(LeafSystem):
         friction = law.model.friction
         self._fcoeffs = np.ascontiguousarray(friction.coeffs, dtype=dt)
         self._feps = dt.type(friction.epsilon)
-        self._learn_every = int(c.learning_period)
         self._learn_until = c.learning_until
         self._freeze = c.learning_freeze_residual
         self._stack = None

@@ -16,10 +16,15 @@ import math
 
 import numpy as np
 
+from chop_drake.controllers.choc.config import learner_period
 from chop_drake.controllers.choc.prefetch import LearnerPrefetch, applies
 from chop_drake.controllers.limits.saturation import inward, tau_a_band
 from chop_drake.controllers.sampled import step_kernel as sk
 from chop_drake.controllers.sampled.implementations import IMPLEMENTATIONS
+from chop_drake.controllers.sampled.step_chain import (
+    chain_sample,
+    chain_unsupported,
+)
 from chop_drake.controllers.sampled.step_general import general_step
 from chop_drake.systems.arms.scorbot import ScorbotModel
 from chop_drake.systems.hardware import GEAR_RATIO
@@ -93,8 +98,9 @@ class SampledStep:
     them.
 
     Args:
-        law: a ChocLaw; its config's learning_period, learning_until and
-            learning_freeze_residual set the learner's schedule.
+        law: a ChocLaw; its config's learning_period (config.
+            learner_period), learning_until and learning_freeze_residual
+            set the learner's schedule.
         sample_period: T (s).
         delay_samples: 0, or 1 for the one-sample delay.
         hardware: a StepHardware (None: ideal sensing and driver).
@@ -107,11 +113,14 @@ class SampledStep:
         learner_thread: the general sequencer's learner computes ahead
             in a thread (prefetch.LearnerPrefetch) where that applies
             (None: the law's choc.learning_thread).
+        chain: run a serial chain's sample as one call
+            (step_chain.chain_step) whenever chain_unsupported accepts
+            it (None or True), or always by the general sequencer (False).
     """
 
     def __init__(self, law, sample_period, delay_samples=0, hardware=None,
                  delay_compensation=False, observer_gains=None, fused=None,
-                 learner_thread=None):
+                 learner_thread=None, chain=None):
         why = unsupported(law)
         if fused and why is not None:
             raise ValueError(why)
@@ -129,6 +138,8 @@ class SampledStep:
         self.law, self.hardware, self.period = law, hw, float(sample_period)
         self.delay = int(delay_samples)
         self.compensate = bool(delay_compensation)
+        # The learner's period in samples.
+        self.learning_period = learner_period(law.c, self.period)
         self.gains = (None if observer_gains is None else np.broadcast_to(
             np.asarray(observer_gains, float).reshape(3, -1), (3, law.n)))
         n, nw, dt = law.n, law.num_weights, law.dtype
@@ -146,6 +157,11 @@ class SampledStep:
         # The learner's thread (general sequencer only; None: none).
         self.prefetch = (LearnerPrefetch(law) if thread and not self.fused
                          and applies(law) else None)
+        # The chain step (one numba call) where it applies, and its
+        # buffer for the thread's learner step.
+        self.chain = (chain is not False and not self.fused
+                      and chain_unsupported(law) is None)
+        self.ahead_buffer = np.zeros(law.num_weights + 1)
         self._c = None
         if hw.implementation == "c":
             from chop_drake.codegen import host_step
@@ -162,7 +178,7 @@ class SampledStep:
         scale = hw.rad_per_count
         table[[sk.H_T, sk.H_SCALE, sk.H_VSCALE]] = (
             self.period, scale, scale / self.period)
-        table[sk.H_TLEARN] = c.learning_period * self.period
+        table[sk.H_TLEARN] = self.learning_period * self.period
         table[sk.H_UNTIL] = learning_stop(c.learning_until, self.period)
         table[sk.H_FREEZE] = c.learning_freeze_residual or 0.0
         # The clip in the step's precision, rounded inward: float32(-0.8)
@@ -179,7 +195,7 @@ class SampledStep:
                sk.HF_FREEZE]] = (
             hw.finite_difference, self.delay, hw.pwm_bits > 0,
             self.gains is not None, self.compensate, c.learning != "off",
-            c.learning_period, c.learning_until is not None,
+            self.learning_period, c.learning_until is not None,
             c.learning_freeze_residual is not None)
         Gc, cst, lflags, Zx, AZx, cs, PI, PJ = law._static
         sp, skap = law._no_stack
@@ -300,6 +316,9 @@ output ({o}): tau_a, tau* (applied), psi*, bellman (2),
             out = np.empty(self.output_size, dtype=self.dtype)
             if self.fused:
                 self.kernel(new, inp, out, *self.constants)
+            elif (self.chain and Gc is None and stack is None
+                  and self.law.model.chain_tables is not None):
+                chain_sample(self, new, inp, out)
             else:
                 extra = general_step(self, new, inp, out, Gc, stack)
         if self.recording is not None:
@@ -328,7 +347,7 @@ output ({o}): tau_a, tau* (applied), psi*, bellman (2),
         state = np.concatenate([
             xd[sl["weights"]], xd[sl["psi_star"]], xd[sl["pending"]],
             xd[sl["memory"]], xd[sl["tau_a"]], xd[sl["tau_star"]], observer,
-            [sample, sample % self.law.c.learning_period, schedule[0],
+            [sample, sample % self.learning_period, schedule[0],
              schedule[1], xd[sl["bellman_error"]][1]]])
         new, out, extra = self._run(
             state, self.sensed_input(x, qr, qdr, qddr), Gc, stack)

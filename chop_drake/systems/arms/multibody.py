@@ -254,6 +254,14 @@ class MultibodyModel(RobotModel):
         chain = self._chain_tables()
         return chain if isinstance(chain, str) else None
 
+    @property
+    def chain_tables(self):
+        """The chain kernels' constants (E, p, axis, mass, mc, Io, g,
+        reflected; :func:`chain_tables`) when H and C v + G come from
+        them, else None (:attr:`chain_reason` says why)."""
+        chain = self._chain_tables()
+        return None if isinstance(chain, str) else chain
+
     def without_chain(self):
         """A copy of this model (sharing its plant and context) that takes
         H and C v + G from the plant's calls: the chain kernels' baseline
