@@ -55,6 +55,26 @@ def test_take_answers_only_the_weights_it_was_given():
     assert (ahead.hits, ahead.misses) == (1, 3)
 
 
+def test_the_thread_chains_on_to_the_weights_the_sample_leaves():
+    law = _law("robot: {name: planar2}")
+    step = 0.01
+    ahead = LearnerPrefetch(law, step)
+    w = law.riccati_weights()
+    ahead.submit(w)
+    wdot, _ = ahead.take(w)
+    # The sample's Euler update of the weights: the thread computes their
+    # step without being handed them.
+    w_next = w + step * wdot
+    ahead.submit(w_next)  # in hand already: no job is handed over
+    wdot_next, residual = ahead.take(w_next)
+    np.testing.assert_array_equal(wdot_next, learner_rate(law, w_next)[0])
+    assert residual == learner_rate(law, w_next)[1]
+    assert ahead.handed == 1
+    # Weights that are not the chain's are handed over.
+    ahead.submit(w_next * 1.01)
+    assert ahead.handed == 2
+
+
 @pytest.mark.parametrize("choc", [
     "{psi_star_dot: true}", "{critic_pose: current}", "{learning: paper}",
     "{learning: off}"])

@@ -75,6 +75,9 @@ def test_the_thread_s_step_is_taken_by_the_chain_sample():
     assert result.status == "ok" and step.chain
     runs = int(round(config.duration / 0.001)) // 3
     assert step.prefetch.hits >= runs - 2
+    # The thread chained on by itself: the loop handed it weights once
+    # (or again after a chain that idled out on a slow host).
+    assert step.prefetch.handed <= 3
 
 
 @pytest.mark.parametrize("yaml, dtype, reason", [

@@ -13,7 +13,11 @@ returns the thread's result if it was computed for exactly that sample's
 weights (and input gain), waiting for it if it is not finished, and
 nothing otherwise; the caller then evaluates the learner itself. Either
 way the sample's numbers are the same, bit for bit: the thread runs the
-same kernel call on the same arrays.
+same kernel call on the same arrays. Given the weights' step per learner
+run, the thread also knows the weights that a learner sample leaves (the
+step's own Euler update) and chains on to them without being asked: a
+1 kHz loop's learner sample then pays a lookup, not a thread's wake-up
+(about 65 us of the Panda's paced sample through an executor).
 
 It applies only where w_dot depends on the weights alone: the
 Gauss-Newton learner (``learning: gauss_newton``), without
@@ -24,6 +28,8 @@ evaluates, as without the thread).
 """
 
 import concurrent.futures
+import threading
+import time
 
 import numpy as np
 
@@ -34,6 +40,9 @@ from chop_drake.controllers.choc.law_step import _as
 # campaign worker builds one diagram after another, and each would
 # otherwise leave an idle thread behind.
 _POOL = []
+# The LearnerPrefetch whose chain the thread runs (a chain ends when
+# another one starts).
+_OWNER = [None]
 
 
 def _pool():
@@ -65,23 +74,51 @@ def applies(law):
 
 
 class LearnerPrefetch:
-    """One learner step computed ahead, in the process's learner thread.
+    """The learner's steps computed ahead, in the process's learner thread.
+
+    :meth:`submit` hands the thread a learner sample's weights; the thread
+    computes their step and publishes it for :meth:`take`. With ``step``
+    (the weights' step per learner run, learning_period T) the thread then
+    goes on by itself: the weights that sample leaves are w + step w_dot
+    (the step's own Euler update, the same two roundings), so it computes
+    their step next, as soon as the previous one is taken. A loop whose
+    learner samples take those steps then calls into the thread no more
+    (its :meth:`submit` finds the weights already in hand): the learner
+    sample pays a lookup, not a thread's wake-up. A chain ends after
+    ``IDLE`` s without a request, or when another LearnerPrefetch of the
+    process starts one (one thread serves them all).
 
     Args:
         law: the ChocLaw whose learner runs (:func:`applies` must hold).
+        step: the weights' step per learner run (s), or None (no chain:
+            only the submitted weights are computed).
     """
 
-    def __init__(self, law):
+    # How long a chain waits for its step to be taken before it ends (s),
+    # and how often it looks (s).
+    IDLE = 0.5
+    POLL = 1e-3
+
+    def __init__(self, law, step=None):
         if not applies(law):
             raise ValueError("the learner's step depends on more than the "
                              "weights: no step can be computed ahead")
         self._law = law
-        # (key, future) of the pending step, read and replaced as one
-        # (a diagram simulated from two Python threads shares it).
-        self._pending = None
+        self._step = None if step is None else float(step)
+        self._reset()
         # Lookups answered by the thread, and those it had not computed.
         self.hits = 0
         self.misses = 0
+        # The jobs that submit() handed over (not chained by the thread).
+        self.handed = 0
+
+    def _reset(self):
+        # Under _cond: the published step (key, (w_dot, residual)) not yet
+        # taken, the weights to compute next (key, w, Gc), the key being
+        # computed, and whether a chain runs in the thread.
+        self._cond = threading.Condition()
+        self._ready = self._job = self._busy = None
+        self._running = False
 
     @staticmethod
     def _key_of(w, Gc):
@@ -89,28 +126,80 @@ class LearnerPrefetch:
                 None if Gc is None else np.asarray(Gc).tobytes())
 
     def submit(self, w, Gc=None):
-        """Starts computing the learner's step at weights w (a copy is
-        taken); a request for the pending weights is not repeated."""
+        """Has the thread compute the learner's step at weights w (a copy
+        is taken), unless it has it in hand already."""
         key = self._key_of(w, Gc)
-        pending = self._pending
-        if pending is not None and pending[0] == key:
-            return
-        w = np.array(w, copy=True)
-        Gc = None if Gc is None else np.array(Gc, copy=True)
-        self._pending = (key, _pool().submit(learner_rate, self._law, w, Gc))
+        with self._cond:
+            if self._ready is not None and self._ready[0] == key:
+                return
+            if self._running and self._coming(key):
+                return
+            self._job = (key, np.array(w, copy=True),
+                         None if Gc is None else np.array(Gc, copy=True))
+            self._ready = None
+            self.handed += 1
+            start, self._running = not self._running, True
+        _OWNER[0] = self
+        if start:
+            _pool().submit(self._chain)
 
     def take(self, w, Gc=None):
         """(w_dot, residual) computed ahead for exactly these weights and
-        input gain (waiting for the thread if needed), or None."""
-        pending = self._pending
-        if pending is None or self._key_of(w, Gc) != pending[0]:
-            self.misses += 1
-            return None
-        self.hits += 1
-        return pending[1].result()
+        input gain (waiting for the thread if it is computing them), or
+        None."""
+        key = self._key_of(w, Gc)
+        with self._cond:
+            while self._running and self._coming(key):
+                self._cond.wait()
+            ready = self._ready
+            if ready is None or ready[0] != key:
+                self.misses += 1
+                return None
+            self._ready = None
+            self.hits += 1
+            return ready[1]
+
+    def _coming(self, key):
+        """Whether the chain is computing, or computes next, ``key``
+        (under _cond)."""
+        return self._busy == key or (self._job is not None
+                                     and self._job[0] == key)
+
+    def _chain(self):
+        """The thread's loop: compute the job, publish it, chain on."""
+        idle = 0.0
+        while _OWNER[0] is self and idle < self.IDLE:
+            with self._cond:
+                job = self._job if self._ready is None else None
+                if job is not None:
+                    self._job, self._busy = None, job[0]
+            if job is None:
+                time.sleep(self.POLL)
+                idle += self.POLL
+                continue
+            idle = 0.0
+            key, w, Gc = job
+            result = learner_rate(self._law, w, Gc)
+            nxt = None
+            if self._step is not None:
+                w_next = w + self._step * result[0]
+                nxt = (self._key_of(w_next, Gc), w_next, Gc)
+            with self._cond:
+                self._busy, self._ready = None, (key, result)
+                if self._job is None:
+                    self._job = nxt
+                self._cond.notify_all()
+        with self._cond:
+            self._running = False
+            self._cond.notify_all()
 
     def __getstate__(self):
-        # A pending computation does not pickle: a copy starts without one.
+        # The thread's state does not pickle: a copy starts without it.
         state = dict(self.__dict__)
-        state["_pending"] = None
+        for name in ("_cond", "_ready", "_job", "_busy", "_running"):
+            state.pop(name)
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._reset()

@@ -154,9 +154,11 @@ class SampledStep:
         self.recording = None
         thread = (law.c.learning_thread if learner_thread is None
                   else learner_thread)
-        # The learner's thread (general sequencer only; None: none).
-        self.prefetch = (LearnerPrefetch(law) if thread and not self.fused
-                         and applies(law) else None)
+        # The learner's thread (general sequencer only; None: none), which
+        # chains on with the weights' step of the table (H_TLEARN).
+        self.prefetch = (LearnerPrefetch(law, self.constants[-2][sk.H_TLEARN])
+                         if thread and not self.fused and applies(law)
+                         else None)
         # The chain step (one numba call) where it applies, and its
         # buffer for the thread's learner step.
         self.chain = (chain is not False and not self.fused
