@@ -37,6 +37,12 @@ def test_bench_quick_writes_every_section(tmp_path, capsys):
     assert all(r["us_per_law_evaluation"]
                > r["us_per_law_evaluation_without_learner"] > 0
                for r in joints.values())
+    # The 1 ms sample: the Scorbot's fused kernel alone, both paths on the
+    # multibody chains.
+    assert joints[3]["us_per_sample_sequenced"] is None
+    assert all(r["us_per_sample_one_call"] > 0 for r in joints.values())
+    assert all(r["us_per_sample_sequenced"] > 0
+               for n, r in joints.items() if n != 3)
     assert all(math.isfinite(p) for p in report["law_cost_exponent"].values())
     assert all(v["median"] > 0 for v in report["command_s"].values())
     micro = report["microbenchmarks_us"]

@@ -166,6 +166,11 @@ def main(args):
               + ("" if r["us_per_plant_dynamics"] is None else
                  f" ({r['us_per_plant_dynamics']:.1f} by the plant's "
                  "calls)"))
+        one, seq = r["us_per_sample_one_call"], r["us_per_sample_sequenced"]
+        print("             a 1 ms sample without the learner: "
+              + ("-" if one is None else f"{one:.1f}") + " in one call, "
+              + ("-" if seq is None else f"{seq:.1f}")
+              + " sequenced from Python")
     print(f"  fitted cost ~ n^p: p = {exponents['with_learner']:.2f} with "
           f"the learner, {exponents['without_learner']:.2f} without")
     report["loop_rates"] = loop_rate_rows()

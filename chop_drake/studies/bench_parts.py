@@ -268,6 +268,34 @@ def _dynamics_us(model, q, v, calls=500):
     return _time_calls(lambda i: model.dynamics(qs[i % calls], v), calls)
 
 
+def _sample_us(law, calls):
+    """(one call, sequenced from Python): us per sample of the sampled
+    step at T = 1 ms that is not a learner sample, by one call (the fused
+    kernel, or step_chain on a serial chain) and by the general
+    sequencer; None where a path does not apply."""
+    from chop_drake.controllers.sampled.step import SampledStep
+    from chop_drake.controllers.sampled.step_layout import (
+        SC_PHASE,
+        state_offsets,
+    )
+
+    step = SampledStep(law, 0.001, learner_thread=False)
+    n = law.n
+    state = step.initial_state(law.riccati_weights())
+    state[state_offsets(n, law.num_weights)[7] + SC_PHASE] = 1.0
+    inp = step.sensed_input(np.r_[law.q_init + 1e-3, np.full(n, 0.01)],
+                            law.q_init, np.zeros(n), np.zeros(n))
+    one = _time_calls(lambda i: step.run(state, inp), calls)
+    if step.fused:
+        return one, None
+    if not step.chain:
+        return None, one
+    step.chain = False
+    sequenced = _time_calls(lambda i: step.run(state, inp), calls)
+    step.chain = True
+    return one, sequenced
+
+
 def law_cost_by_joints(n_calls=2000):
     """us per law evaluation against the number of joints, with the
     Gauss-Newton learner (at its nz^2 extrapolation states) and without it
@@ -314,6 +342,7 @@ def law_cost_by_joints(n_calls=2000):
                     calls)
             model = law.model
             chain = getattr(model, "chain_reason", "") is None
+            one_call, sequenced = _sample_us(law, calls)
             rows.append({
                 "arm": name, "n": n, "weights": law.num_weights,
                 "extrapolation_states": int(law.Zx.shape[0]),
@@ -324,6 +353,10 @@ def law_cost_by_joints(n_calls=2000):
                 # them (systems/arms/chain.py); else None.
                 "us_per_plant_dynamics": _dynamics_us(
                     model.without_chain(), q, v) if chain else None,
+                # The sampled step at 1 ms, a sample without the learner:
+                # one call, and sequenced from Python (None: no such path).
+                "us_per_sample_one_call": one_call,
+                "us_per_sample_sequenced": sequenced,
             })
     ns = [r["n"] for r in rows]
     exponents = {
