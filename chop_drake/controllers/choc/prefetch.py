@@ -81,7 +81,7 @@ class LearnerPrefetch:
     (the weights' step per learner run, learning_period T) the thread then
     goes on by itself: the weights that sample leaves are w + step w_dot
     (the step's own Euler update, the same two roundings), so it computes
-    their step next, as soon as the previous one is taken. A loop whose
+    their step next, up to DEPTH steps ahead of the takes. A loop whose
     learner samples take those steps then calls into the thread no more
     (its :meth:`submit` finds the weights already in hand): the learner
     sample pays a lookup, not a thread's wake-up. A chain ends after
@@ -94,10 +94,13 @@ class LearnerPrefetch:
             only the submitted weights are computed).
     """
 
-    # How long a chain waits for its step to be taken before it ends (s),
-    # and how often it looks (s).
+    # How long a chain waits for a take or a submit before it ends (s),
+    # how many steps it computes ahead of the takes, and how often it looks
+    # for room while they are all in hand (s): a take wakes it only when it
+    # leaves none in hand, so a loop's learner sample rarely pays a wake-up.
     IDLE = 0.5
-    POLL = 1e-3
+    DEPTH = 2
+    POLL = 2e-3
 
     def __init__(self, law, step=None):
         if not applies(law):
@@ -113,12 +116,15 @@ class LearnerPrefetch:
         self.handed = 0
 
     def _reset(self):
-        # Under _cond: the published step (key, (w_dot, residual)) not yet
-        # taken, the weights to compute next (key, w, Gc), the key being
-        # computed, and whether a chain runs in the thread.
+        # Under _cond: the published steps not yet taken ({key: (w_dot,
+        # residual)}, in the chain's order), the weights to compute next
+        # (key, w, Gc), the key being computed, and whether a chain runs in
+        # the thread.
         self._cond = threading.Condition()
-        self._ready = self._job = self._busy = None
+        self._ready = {}
+        self._job = self._busy = None
         self._running = False
+        self._touched = time.monotonic()
 
     @staticmethod
     def _key_of(w, Gc):
@@ -130,16 +136,19 @@ class LearnerPrefetch:
         is taken), unless it has it in hand already."""
         key = self._key_of(w, Gc)
         with self._cond:
-            if self._ready is not None and self._ready[0] == key:
-                return
-            if self._running and self._coming(key):
+            if key in self._ready or (self._running and self._coming(key)):
                 return
             self._job = (key, np.array(w, copy=True),
                          None if Gc is None else np.array(Gc, copy=True))
-            self._ready = None
+            self._ready.clear()
             self.handed += 1
+            self._touched = time.monotonic()
             start, self._running = not self._running, True
-        _OWNER[0] = self
+            self._cond.notify_all()
+        previous, _OWNER[0] = _OWNER[0], self
+        if previous is not None and previous is not self:
+            with previous._cond:  # its chain ends at once
+                previous._cond.notify_all()
         if start:
             _pool().submit(self._chain)
 
@@ -151,13 +160,15 @@ class LearnerPrefetch:
         with self._cond:
             while self._running and self._coming(key):
                 self._cond.wait()
-            ready = self._ready
-            if ready is None or ready[0] != key:
+            result = self._ready.pop(key, None)
+            if result is None:
                 self.misses += 1
                 return None
-            self._ready = None
             self.hits += 1
-            return ready[1]
+            self._touched = time.monotonic()
+            if not self._ready:
+                self._cond.notify_all()  # none left in hand: chain on now
+            return result
 
     def _coming(self, key):
         """Whether the chain is computing, or computes next, ``key``
@@ -166,32 +177,33 @@ class LearnerPrefetch:
                                      and self._job[0] == key)
 
     def _chain(self):
-        """The thread's loop: compute the job, publish it, chain on."""
-        idle = 0.0
-        while _OWNER[0] is self and idle < self.IDLE:
+        """The thread's loop: compute the job, publish it, chain on while
+        fewer than DEPTH steps wait to be taken."""
+        while True:
             with self._cond:
-                job = self._job if self._ready is None else None
-                if job is not None:
-                    self._job, self._busy = None, job[0]
-            if job is None:
-                time.sleep(self.POLL)
-                idle += self.POLL
-                continue
-            idle = 0.0
-            key, w, Gc = job
+                while (_OWNER[0] is self
+                       and time.monotonic() - self._touched < self.IDLE
+                       and (self._job is None
+                            or len(self._ready) >= self.DEPTH)):
+                    self._cond.wait(self.POLL)
+                if (_OWNER[0] is not self or self._job is None
+                        or len(self._ready) >= self.DEPTH):
+                    self._running = False
+                    self._cond.notify_all()
+                    return
+                key, w, Gc = self._job
+                self._job, self._busy = None, key
             result = learner_rate(self._law, w, Gc)
             nxt = None
             if self._step is not None:
                 w_next = w + self._step * result[0]
                 nxt = (self._key_of(w_next, Gc), w_next, Gc)
             with self._cond:
-                self._busy, self._ready = None, (key, result)
+                self._busy = None
+                self._ready[key] = result
                 if self._job is None:
                     self._job = nxt
                 self._cond.notify_all()
-        with self._cond:
-            self._running = False
-            self._cond.notify_all()
 
     def __getstate__(self):
         # The thread's state does not pickle: a copy starts without it.
