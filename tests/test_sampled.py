@@ -327,6 +327,10 @@ def test_stm32_preset_wires_compensation_and_observer():
      "choc.sampled_damping"),
     ("{variant: zoh, choc: {learning_period: 0}}", "choc.learning_period"),
     ("{variant: zoh, choc: {learning_period: 40}}", "choc.learning_period"),
+    # The default period (null: the samples in 10 ms) is no field of the
+    # user's: the too-large step is alpha's.
+    ("{variant: zoh, sample_period: 0.001, choc: {alpha: 250}}",
+     "choc.alpha"),
     ("{variant: zoh, choc: {learning_until: -1}}", "choc.learning_until"),
     ("{variant: zoh, choc: {learning_freeze_residual: 0}}",
      "choc.learning_freeze_residual"),

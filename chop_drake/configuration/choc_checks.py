@@ -106,17 +106,19 @@ def validate_choc(config, n):
             math.isfinite(c.learning_until) and c.learning_until >= 0):
         _fail("choc.learning_until", c.learning_until,
               "must be a finite time >= 0 (s), or null")
+    every = (learner_period(c, config.sample_period)
+             if config.sample_period > 0 else 1)
+    gn_step = c.alpha * every * config.sample_period
     if (c.learning == "gauss_newton" and config.variant == "zoh"
-            and config.sample_period > 0):
-        gn_step = (c.alpha * learner_period(c, config.sample_period)
-                   * config.sample_period)
-    else:
-        gn_step = 0.0
-    if gn_step >= 2.0:
-        _fail("choc.learning_period", c.learning_period,
+            and gn_step >= 2.0):
+        # The user's field: the period if they wrote one, else alpha.
+        field = ("learning_period" if c.learning_period is not None
+                 else "alpha")
+        _fail(f"choc.{field}", getattr(c, field),
               f"the Gauss-Newton step alpha * learning_period * "
-              f"sample_period = {gn_step:g} must be < 2 (above it the "
-              f"iteration overshoots)")
+              f"sample_period = {c.alpha:g} * {every} * "
+              f"{config.sample_period:g} = {gn_step:g} must be < 2 (above "
+              f"it the iteration overshoots)")
     if c.learning_freeze_residual is not None:
         _positive("choc.learning_freeze_residual",
                   c.learning_freeze_residual)
