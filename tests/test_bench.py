@@ -86,7 +86,26 @@ def test_step_timing_replays_the_samples_that_ran(robot):
     assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
     assert 0 <= row["over_budget"] <= row["samples"]
     assert row["paced"] and time.monotonic() - t0 > 0.29  # 30 samples, T
+    # At T = 10 ms the default learner runs at every sample.
+    assert row["learner_samples"] == 30 and row["other_us"] == (None, None)
+    median, p99 = row["learner_us"]
+    assert median == row["median_us"] and p99 == row["p99_us"]
     if robot == "scorbot":  # the fused kernel: no thread
         assert row["learner_ahead"] is None
     else:
         assert row["learner_ahead"] == row["samples"] - 1
+
+
+def test_step_timing_splits_the_learner_samples_at_1_khz():
+    """At 1 ms the default learner runs every 10th sample: the replay
+    times those and the others apart."""
+    from chop_drake.configuration import load_config
+    from chop_drake.studies.step_timing import step_timing
+
+    config = load_config(data="robot: {name: planar2}\nvariant: zoh\n"
+                              "sample_period: 0.001\nduration: 0.05\n"
+                              "parameter_change: null\n")
+    row = step_timing(config)
+    assert row["samples"] == 50 and row["mismatches"] == 0
+    assert row["learner_samples"] == 5
+    assert all(0 < m <= p for m, p in (row["learner_us"], row["other_us"]))

@@ -75,6 +75,27 @@ def test_the_thread_chains_on_to_the_weights_the_sample_leaves():
     assert ahead.handed == 2
 
 
+def test_a_step_that_fails_in_the_thread_is_a_miss_not_a_wait(monkeypatch):
+    import threading
+
+    from chop_drake.controllers.choc import prefetch
+
+    law = _law("robot: {name: planar2}")
+    w = law.riccati_weights()
+
+    def fails(*args):
+        raise FloatingPointError("the learner diverged")
+
+    monkeypatch.setattr(prefetch, "learner_rate", fails)
+    ahead = LearnerPrefetch(law, 0.01)
+    ahead.submit(w)
+    taken = []
+    caller = threading.Thread(target=lambda: taken.append(ahead.take(w)))
+    caller.start()
+    caller.join(timeout=10.0)
+    assert not caller.is_alive() and taken == [None]
+
+
 @pytest.mark.parametrize("choc", [
     "{psi_star_dot: true}", "{critic_pose: current}", "{learning: paper}",
     "{learning: off}"])

@@ -26,6 +26,7 @@ from chop_drake.controllers.sampled.step_layout import (
     SC_SAMPLE,
     state_offsets,
 )
+from chop_drake.controllers.sampled.step_stages import learner_runs
 from chop_drake.simulation import build_checked, simulate
 
 PANDA_1KHZ = "robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n"
@@ -75,6 +76,16 @@ def step_timing(config, paced=True):
         times[k] = (clock() - t0) * 1e-3
         mismatches += not np.array_equal(replayed, out)
     budget = 1e6 * config.sample_period
+    hw, hflags = step.constants[-2:]
+    nw = step.law.num_weights
+    learner = np.array([learner_runs(r[0], hw, hflags, step.n, nw) != 0
+                        for r in records], dtype=bool)
+
+    def quantiles(times):
+        if not len(times):
+            return None, None
+        return float(np.median(times)), float(np.percentile(times, 99))
+
     return {
         "samples": len(records),
         "budget_us": budget,
@@ -83,6 +94,11 @@ def step_timing(config, paced=True):
         "max_us": float(times.max()) if len(times) else None,
         "over_budget": int((times > budget).sum()),
         "mismatches": int(mismatches),
+        # The learner samples' and the others' (median, p99) (us; None
+        # where there are none).
+        "learner_samples": int(learner.sum()),
+        "learner_us": quantiles(times[learner]),
+        "other_us": quantiles(times[~learner]),
         "paced": bool(paced),
         # Learner samples of the replay that took the thread's step (None:
         # no thread).
@@ -115,16 +131,20 @@ def panda_1khz(duration, periods=LEARNING_PERIODS):
 
 def print_rows(rows):
     print("| learning_period | learning_thread | samples | median (us) "
-          "| p99 (us) | max (us) | over the 1 ms budget | computed ahead "
+          "| p99 (us) | max (us) | over the 1 ms budget | learner samples: "
+          "median / p99 (us) | the others | computed ahead "
           "| replay mismatches | run |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ahead = "-" if r["learner_ahead"] is None else r["learner_ahead"]
+        split = ["-" if m is None else f"{m:.0f} / {p:.0f}"
+                 for m, p in (r["learner_us"], r["other_us"])]
         period = ("null" if r["learning_period"] is None
                   else r["learning_period"])
         print(f"| {period} (every {r['learning_every']}) | "
               f"{str(r['learning_thread']).lower()} | {r['samples']} | "
               f"{r['median_us']:.0f} | {r['p99_us']:.0f} | "
-              f"{r['max_us']:.0f} | {r['over_budget']} | {ahead} | "
+              f"{r['max_us']:.0f} | {r['over_budget']} | {split[0]} | "
+              f"{split[1]} | {ahead} | "
               f"{r['mismatches']} | {r['status']}, {r['duration_s']:g} s "
               f"in {r['sim_wall_s']:.1f} s |")

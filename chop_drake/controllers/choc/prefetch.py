@@ -98,7 +98,9 @@ class LearnerPrefetch:
     # how many steps it computes ahead of the takes, and how often it looks
     # for room while they are all in hand (s): a take wakes it only when it
     # leaves none in hand, so a loop's learner sample rarely pays a wake-up.
-    IDLE = 0.5
+    # (A chain that idles out also lets the process exit: the executor
+    # joins its thread at exit.)
+    IDLE = 0.1
     DEPTH = 2
     POLL = 2e-3
 
@@ -193,7 +195,15 @@ class LearnerPrefetch:
                     return
                 key, w, Gc = self._job
                 self._job, self._busy = None, key
-            result = learner_rate(self._law, w, Gc)
+            try:
+                result = learner_rate(self._law, w, Gc)
+            except BaseException:
+                # The chain ends; take() misses, and the caller's own
+                # evaluation meets the same error in its own thread.
+                with self._cond:
+                    self._busy, self._running = None, False
+                    self._cond.notify_all()
+                raise
             nxt = None
             if self._step is not None:
                 w_next = w + self._step * result[0]
