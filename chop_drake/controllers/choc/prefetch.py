@@ -16,8 +16,7 @@ way the sample's numbers are the same, bit for bit: the thread runs the
 same kernel call on the same arrays. Given the weights' step per learner
 run, the thread also knows the weights that a learner sample leaves (the
 step's own Euler update) and chains on to them without being asked: a
-1 kHz loop's learner sample then pays a lookup, not a thread's wake-up
-(about 65 us of the Panda's paced sample through an executor).
+1 kHz loop's learner sample then pays a lookup, not a thread's wake-up.
 
 It applies only where w_dot depends on the weights alone: the
 Gauss-Newton learner (``learning: gauss_newton``), without

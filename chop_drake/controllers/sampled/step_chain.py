@@ -7,7 +7,9 @@ between them.
 with ``model.dynamics`` between them, which costs a dozen calls from
 Python per sample (about 100 us of the 1 kHz Panda sample, against 20 us
 of arithmetic). A MultibodyModel whose plant is such a chain
-(``model.chain_tables``) has its H(q) and C v + G in a numba kernel, so
+(``model.chain_tables``) has its H(q) and C v + G + F in a numba kernel
+(:func:`~chop_drake.systems.arms.chain.chain_model_dynamics`, the
+model's own), so
 the whole sample can be one call, in the order of
 :func:`step_kernel.sampled_step` (the analytic Scorbot's fused kernel):
 sense, observe, compensate, the dynamics, the law
@@ -44,8 +46,7 @@ from chop_drake.controllers.sampled.step_stages import (
     observe,
 )
 from chop_drake.jit import njit
-from chop_drake.systems.arms.base import friction_into
-from chop_drake.systems.arms.chain import chain_dynamics
+from chop_drake.systems.arms.chain import chain_model_dynamics
 
 
 def chain_unsupported(law, Gc=None, stack=None):
@@ -66,17 +67,6 @@ def chain_unsupported(law, Gc=None, stack=None):
     if Gc is not None or stack is not None:
         return "an adapted input gain or a recorded stack"
     return None
-
-
-@njit
-def _dynamics(q, v, tables, fcoef, feps, H, h):
-    """H(q) and h = C v + G + F(v) of the chain (MultibodyModel.dynamics)."""
-    E, p, axis, mass, mc, Io, g, reflected = tables
-    chain_dynamics(q, v, E, p, axis, mass, mc, Io, g, reflected, H, h)
-    f = np.empty(q.shape[0])
-    friction_into(v, fcoef, feps, f)
-    for i in range(q.shape[0]):
-        h[i] += f[i]
 
 
 @njit
@@ -115,15 +105,15 @@ def chain_step(state, inp, out, tables, fcoef, feps, cst, flags, Gc, Zx,
     h = np.empty(n)
     if hflags[HF_OBSERVER] != 0:
         if state[s_sched + SC_SAMPLE] > 0.0:  # the observer's last (q, v)
-            _dynamics(state[s_obs:s_obs + n].copy(),
+            chain_model_dynamics(state[s_obs:s_obs + n].copy(),
                       state[s_obs + n:s_obs + 2 * n].copy(), tables, fcoef,
                       feps, H, h)
         observe(state, H, h, fcoef, feps, gains, hw, n, nw, q, v)
     if hflags[HF_COMPENSATE] != 0:
-        _dynamics(q, v, tables, fcoef, feps, H, h)
+        chain_model_dynamics(q, v, tables, fcoef, feps, H, h)
         compensate(state, H, h, fcoef, feps, hw, hflags, n, nw, q, v, qr, qdr,
                    qddr)
-    _dynamics(q, v, tables, fcoef, feps, H, h)
+    chain_model_dynamics(q, v, tables, fcoef, feps, H, h)
     fex = np.zeros(n)
     law = np.empty(size)
     learn = learner_runs(state, hw, hflags, n, nw)

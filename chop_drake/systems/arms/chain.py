@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from chop_drake.jit import njit
+from chop_drake.systems.arms.base import friction_into
 
 
 @njit
@@ -153,6 +154,27 @@ def chain_dynamics(q, v, E, p, axis, mass, mc, Io, g, reflected, H, h):
             for j in range(i):
                 H[i, j] = H[j, i] = 0.5 * (H[i, j] + H[j, i])
             H[i, i] += reflected[i]
+
+@njit
+def chain_model_dynamics(q, v, tables, fcoef, feps, H, h):
+    """H(q) and h = C(q, v) v + G(q) + F(v) of the chain into H, h: the
+    model's dynamics (MultibodyModel.dynamics, the sampled chain step).
+
+    Args:
+        q, v: the joints' positions and velocities (float64, n each).
+        tables: the chain's (E, p, axis, mass, mc, Io, g, reflected)
+            (:func:`chain_tables`).
+        fcoef, feps: the friction's coefficients and smoothing
+            (:func:`~chop_drake.systems.arms.base.friction_into`).
+        H, h: written (n x n, n).
+    """
+    E, p, axis, mass, mc, Io, g, reflected = tables
+    chain_dynamics(q, v, E, p, axis, mass, mc, Io, g, reflected, H, h)
+    f = np.empty(q.shape[0])
+    friction_into(v, fcoef, feps, f)
+    for i in range(q.shape[0]):
+        h[i] += f[i]
+
 
 def chain_tables(plant, context, joints):
     """(E, p, axis, mass, mc, Io, g, reflected): the constants of

@@ -40,7 +40,11 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from chop_drake.systems.arms.base import Friction, FrictionConfig, RobotModel
-from chop_drake.systems.arms.chain import chain_dynamics, chain_tables
+from chop_drake.systems.arms.chain import (
+    chain_dynamics,
+    chain_model_dynamics,
+    chain_tables,
+)
 from chop_drake.systems.arms.joints import (
     ArmLoadError,
     add_arm,
@@ -256,16 +260,14 @@ class MultibodyModel(RobotModel):
 
     @property
     def chain_tables(self):
-        """The chain kernels' constants (E, p, axis, mass, mc, Io, g,
-        reflected; :func:`chain_tables`) when H and C v + G come from
-        them, else None (:attr:`chain_reason` says why)."""
+        """The chain kernels' constants (:func:`chain_tables`), or None
+        (:attr:`chain_reason` says why)."""
         chain = self._chain_tables()
         return None if isinstance(chain, str) else chain
 
     def without_chain(self):
-        """A copy of this model (sharing its plant and context) that takes
-        H and C v + G from the plant's calls: the chain kernels' baseline
-        (``chop-drake bench``)."""
+        """A copy of this model (sharing its plant and context) taking H
+        and C v + G from the plant's calls (``chop-drake bench``)."""
         other = copy.copy(self)
         other._chain = "without_chain(): the plant's calls"
         return other
@@ -294,8 +296,7 @@ class MultibodyModel(RobotModel):
         return M if self._identity else self._Ti.T @ M @ self._Ti
 
     def initial_mass_matrix(self, q):
-        """H(q) with the parameters the model was built with (no
-        set_parameters needed: the context of that time is kept)."""
+        """H(q) with the parameters the model was built with (kept)."""
         q = np.asarray(q, dtype=float)
         self.set_joint_positions(self._initial_context,
                                  q if self._identity else self._Ti @ q)
@@ -316,8 +317,10 @@ class MultibodyModel(RobotModel):
     def dynamics(self, q, v):
         if not isinstance(self._chain_tables(), str):
             H, h = np.empty((self.n, self.n)), np.empty(self.n)
-            self._chain_call(q, v, H, h)
-            return H, h + self.friction(v)
+            q, v = (np.ascontiguousarray(x, dtype=float) for x in (q, v))
+            chain_model_dynamics(q, v, self._chain, self.friction.coeffs,
+                                 self.friction.epsilon, H, h)
+            return H, h
         H = self.mass_matrix(q)
         self.set_joint_velocities(
             self.context,
