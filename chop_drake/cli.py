@@ -61,6 +61,7 @@ from chop_drake.study_commands import (  # noqa: F401 (the commands)
     cmd_soak,
     cmd_sweep,
 )
+from chop_drake.wire.options import add_wire_parsers
 
 EXIT_OK = 0
 EXIT_STOPPED = 1
@@ -120,6 +121,15 @@ def cmd_simulate(args):
             file=sys.stderr,
         )
     return _exit_code(result.status)
+
+
+def cmd_wire(args):
+    """``serve`` and ``station``."""
+    from chop_drake.wire.commands import serve_main, station_main
+
+    config = load_with_duration(args.config, args.duration)
+    main = serve_main if args.wire == "serve" else station_main
+    return main(config, args)
 
 
 def _live_meshcat():
@@ -227,6 +237,7 @@ def make_parser():
     sim.add_argument("--meshcat", action="store_true",
                      help="show the run live in Meshcat (localhost; pace it "
                      "with simulator: {target_realtime_rate: 1})")
+    add_wire_parsers(sub, cmd_wire)
     anim = sub.add_parser("animate", help="replay a run in Meshcat as one "
                           "self-contained HTML page")
     anim.add_argument("run", help="run folder (from simulate --out)")

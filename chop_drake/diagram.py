@@ -101,10 +101,12 @@ def make_law(config, model, dtype=np.float64):
     return ChocLaw(config.choc, model, q0, q_critic=q_ref0, dtype=dtype)
 
 
-def add_choc_controller(builder, config, model, sensed, reference):
+def add_choc_controller(builder, config, model, sensed, reference,
+                        feedthrough=None):
     """The config's CHOC as a :class:`ChocController` (the same block a
     user adds to a diagram of their own), connected to the sensed state and
-    the reference; returns ControllerPorts."""
+    the reference; returns ControllerPorts (``feedthrough``: the block's,
+    for a loop driven by status messages)."""
     period = config.sample_period if config.variant == "zoh" else None
     n = model.n
     q0 = np.asarray(config.plant.initial_state[:n], dtype=float)
@@ -120,6 +122,7 @@ def add_choc_controller(builder, config, model, sensed, reference):
         initial_weights=config.initial_weights, design_pose=q0,
         critic_pose=q_ref0, sampled_design=design,
         hardware=config.hardware if period else None,
+        feedthrough=feedthrough,
     ))
     _connect_reference(builder, ctrl, n, sensed, reference)
     logs = {}

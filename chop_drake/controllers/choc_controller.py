@@ -112,13 +112,19 @@ class ChocController(ControllerPortsMixin, Diagram):
         sampled_design: a SampledDesign computed elsewhere (the config
             route's, on its reference), or None to design here.
         hardware: the sampled step's HardwareConfig (None: ideal).
+        feedthrough: (sampled) whether the torque of sample t_k is the step
+            of the inputs at t_k (samples at 0, T, 2T, ...), as a discrete
+            plant stepping at T or a loop driven by status messages reads
+            it; False: the torque held since the last sample (the zoh of a
+            continuous plant). None: True on a discrete plant stepping at
+            ``sample_period``, else False.
     """
 
     def __init__(self, plant_or_model, model_instance=None, *, torque_lower,
                  torque_upper, friction=None, options=None,
                  sample_period=None, adaptation=None, initial_weights="zero",
                  design_pose=None, critic_pose=None, design_poses=None,
-                 sampled_design=None, hardware=None):
+                 sampled_design=None, hardware=None, feedthrough=None):
         super().__init__()
         model, lower, upper = controller_model(
             plant_or_model, model_instance, torque_lower, torque_upper,
@@ -153,7 +159,8 @@ class ChocController(ControllerPortsMixin, Diagram):
                 observer_gains=(design_observer_gains(
                     model, law.q_critic, period, hw.observer_bandwidth)
                     if hw.velocity_observer else None),
-                feedthrough=_discrete_at(plant_or_model, period),
+                feedthrough=(_discrete_at(plant_or_model, period)
+                             if feedthrough is None else bool(feedthrough)),
             ))
             self.feedforward = None
             systems = [core]

@@ -1,0 +1,83 @@
+"""``chop-drake serve`` and ``chop-drake station``: run a process, write
+its run folder on every exit, return the CLI's exit code."""
+
+import sys
+import time
+
+from chop_drake.analysis.results import check_output_dir
+from chop_drake.wire.controller_loop import ControllerProcess, ServeOptions
+from chop_drake.wire.protocol import protocol_for
+from chop_drake.wire.records import SampleLog, StopSignals, write_wire_run
+from chop_drake.wire.station import StationOptions, StationProcess
+
+EXIT_CODES = {"ok": 0, "interrupted": 130}
+
+
+def _run(process, config, args, name, t_stop, model):
+    log = SampleLog()
+    start = time.perf_counter()
+    with StopSignals() as signals:
+        try:
+            process.run(log, stop=lambda: signals.received is not None)
+        except RuntimeError as e:  # Drake raised (an integrator failure).
+            process.status = "error"
+            process.reason = f"{type(e).__name__}: {e}".splitlines()[0]
+    finish = getattr(process, "finish_status", None)
+    if finish is not None:
+        finish()
+    wall = time.perf_counter() - start
+    metrics = write_wire_run(args.out, args.force, config, model, log,
+                             process.status, process.reason, t_stop(),
+                             wall, process.record())
+    if not args.quiet:
+        _summary(name, metrics)
+    if process.status != "ok":
+        print(f"chop-drake {name}: {process.status}: {process.reason}",
+              file=sys.stderr)
+    return EXIT_CODES.get(process.status, 1)
+
+
+def _summary(name, metrics):
+    lat = metrics.get("latency") or metrics.get("round_trip")
+    d = metrics["deadlines"]
+    print(f"{name}: status {metrics['status']}, t_stop "
+          f"{metrics['t_stop']:.3f} s, wall {metrics['wall_time_s']:.1f} s")
+    if lat["samples"]:
+        print(f"  latency median {lat['median_us']:.0f} us, p99 "
+              f"{lat['p99_us']:.0f} us, max {lat['max_us']:.0f} us; missed "
+              f"deadlines {d['missed']} of {d['samples']}")
+    for w in metrics["windows"]:
+        err = w["max_abs_joint_error_rad"]
+        if err is not None:
+            print(f"  {w['t0']:6.1f}-{w['t1']:6.1f} s: max |joint error| = "
+                  f"{max(err):.3e} rad")
+
+
+def serve_main(config, args):
+    """``chop-drake serve``."""
+    check_output_dir(args.out, args.force)
+    protocol = protocol_for(config)
+    process = ControllerProcess(config, protocol, ServeOptions(
+        url=args.lcm, wait=args.wait, deadline=args.deadline,
+        max_velocity=args.max_velocity))
+    if not args.quiet:
+        print(f"serve: answering {protocol.status_channel} on {args.lcm}",
+              file=sys.stderr)
+    return _run(process, config, args, "serve",
+                lambda: process.t_last or 0.0, process.loop.model)
+
+
+def station_main(config, args):
+    """``chop-drake station``."""
+    check_output_dir(args.out, args.force)
+    protocol = protocol_for(config)
+    process = StationProcess(config, protocol, StationOptions(
+        url=args.lcm, wait=args.wait, deadline=args.deadline,
+        command_timeout=args.command_timeout,
+        realtime_rate=args.realtime_rate,
+        drop_commands=args.drop_commands))
+    if not args.quiet:
+        print(f"station: publishing {protocol.status_channel} every "
+              f"{protocol.period * 1e3:g} ms on {args.lcm}", file=sys.stderr)
+    return _run(process, config, args, "station", lambda: process.t,
+                process.handles.model)

@@ -1,0 +1,170 @@
+"""The LCM protocol pieces alone: the arm's protocol, the station's command
+gate, and the serve loop in one process (LCM's in-memory ``memq://``
+transport), fed statuses built with Drake's own message classes."""
+
+import numpy as np
+import pytest
+from drake import lcmt_iiwa_command, lcmt_iiwa_status, lcmt_panda_status
+
+from chop_drake.configuration import ConfigError, load_config
+from chop_drake.wire.controller_loop import ControllerProcess, ServeOptions
+from chop_drake.wire.gate import CommandGate
+from chop_drake.wire.protocol import message_utime, protocol_for
+from chop_drake.wire.records import SampleLog
+
+SCORBOT_ZOH = "variant: zoh\nduration: 1.0\n"
+
+
+def test_protocol_per_arm():
+    panda = protocol_for(load_config(data="robot: {name: panda}\n"
+                                     "variant: zoh\nsample_period: 0.001\n"))
+    assert (panda.kind, panda.n, panda.period) == ("panda", 7, 0.001)
+    assert (panda.status_channel, panda.command_channel) == (
+        "PANDA_STATUS", "PANDA_COMMAND")
+    assert panda.status_type is lcmt_panda_status
+    scorbot = protocol_for(load_config(data=SCORBOT_ZOH))
+    assert (scorbot.kind, scorbot.n, scorbot.period) == ("iiwa", 3, 0.01)
+    assert scorbot.status_channel == "IIWA_STATUS"
+
+
+def test_protocol_rejects_a_sample_period_off_the_drivers_rate():
+    with pytest.raises(ConfigError, match="sample_period: 0.001"):
+        protocol_for(load_config(data="robot: {name: panda}\nvariant: zoh\n"
+                                 "sample_period: 0.002\n"))
+
+
+def test_message_utime_reads_the_encoded_field():
+    m = lcmt_iiwa_status()
+    m.utime = 123456789
+    m.num_joints = 0
+    assert message_utime(m.encode()) == 123456789
+
+
+def _gate(timeout=0.03):
+    return CommandGate([-1.0, -2.0], [1.0, 2.0], period=0.01,
+                       timeout=timeout)
+
+
+def test_gate_applies_an_on_time_command_and_rejects_bad_ones():
+    gate = _gate()
+    assert gate.offer(0, [0.5, -0.5], 0, on_time=True) == "on_time"
+    assert gate.offer(0, [np.nan, 0.0], 0, on_time=True) == "rejected_nan"
+    assert gate.offer(0, [1.5, 0.0], 0, on_time=True) == "rejected_bounds"
+    assert gate.offer(0, [0.0], 0, on_time=True) == "rejected_malformed"
+    assert gate.offer(20000, [0.0, 0.0], 0, on_time=True) == "future"
+    tau, source = gate.decide(0, 0.0)
+    assert source == "command" and list(tau) == [0.5, -0.5]
+    assert gate.counts["rejected_nan"] == gate.counts["rejected_bounds"] == 1
+
+
+def test_gate_holds_the_newest_then_brakes_after_the_timeout():
+    gate = _gate(timeout=0.03)  # 3 samples of 10 ms
+    gate.offer(0, [0.5, 0.5], 0, on_time=True)
+    gate.decide(0, 0.0)
+    # Samples 1 and 2 miss: the newest command is held.
+    for k in (1, 2):
+        tau, source = gate.decide(k, 0.01 * k)
+        assert source == "held" and list(tau) == [0.5, 0.5]
+    # Sample 3: three samples since the last command -> zero, brakes on.
+    tau, source = gate.decide(3, 0.03)
+    assert source == "timeout" and not tau.any() and gate.braked
+    assert gate.events == [{"t": 0.03, "event": "timeout",
+                            "last_command_t": 0.0}]
+    # A late command does not release the brakes; an on-time one does.
+    assert gate.offer(3 * 10000, [0.1, 0.1], 4, on_time=True) == "late"
+    assert gate.decide(4, 0.04)[1] == "timeout"
+    gate.offer(5 * 10000, [0.2, 0.2], 5, on_time=True)
+    tau, source = gate.decide(5, 0.05)
+    assert source == "command" and not gate.braked
+    assert gate.events[-1] == {"t": 0.05, "event": "resumed"}
+    assert gate.counts["held"] == 2 and gate.counts["timeout_samples"] == 2
+
+
+def test_gate_rejects_a_timeout_shorter_than_a_period():
+    with pytest.raises(ValueError, match="shorter than the period"):
+        _gate(timeout=0.005)
+
+
+class _FakeDriver:
+    """Publishes Scorbot statuses on memq:// and collects the commands."""
+
+    def __init__(self, process):
+        self.process, self.commands = process, []
+        process.lcm.Subscribe("IIWA_COMMAND", self._on_command)
+
+    def _on_command(self, data):
+        m = lcmt_iiwa_command.decode(data)
+        self.commands.append((m.utime, list(m.joint_torque)))
+
+    def status(self, k, q=(0.0, 0.5, -0.5), v=(0.0, 0.0, 0.0)):
+        m = lcmt_iiwa_status()
+        m.utime = k * 10000
+        m.num_joints = 3
+        m.joint_position_measured = list(q)
+        m.joint_velocity_estimated = list(v)
+        for name in ("joint_position_commanded", "joint_position_ipo",
+                     "joint_torque_measured", "joint_torque_commanded",
+                     "joint_torque_external"):
+            setattr(m, name, [0.0] * 3)
+        self.process.lcm.Publish("IIWA_STATUS", m.encode())
+        self.process.lcm.HandleSubscriptions(0)
+        t = self.process.answer(self.log)
+        self.process.lcm.HandleSubscriptions(0)
+        return t
+
+
+@pytest.fixture(scope="module")
+def scorbot_config():
+    return load_config(data=SCORBOT_ZOH)
+
+
+def _serve(config, **options):
+    process = ControllerProcess(config, protocol_for(config),
+                                ServeOptions(url="memq://", **options))
+    driver = _FakeDriver(process)
+    driver.log = SampleLog()
+    return process, driver
+
+
+def test_serve_answers_each_status_with_its_utime(scorbot_config):
+    process, driver = _serve(scorbot_config)
+    for k in range(5):
+        assert driver.status(k) == pytest.approx(0.01 * k)
+    assert [round(u / 10000) for u, _ in driver.commands] == list(range(5))
+    tau = np.array([t for _, t in driver.commands])
+    assert np.all(tau >= np.array(scorbot_config.chi1) - 1e-12)
+    assert np.all(tau <= np.array(scorbot_config.chi2) + 1e-12)
+    # The torques sent are the block's actuation, logged per sample.
+    np.testing.assert_array_equal(driver.log.arrays()["tau"], tau)
+    assert process.counts["answered"] == 5
+
+
+def test_serve_repeats_drops_old_and_crosses_gaps(scorbot_config):
+    process, driver = _serve(scorbot_config)
+    for k in (0, 1, 1, 0, 4, 5):
+        driver.status(k)
+    c = process.counts
+    assert (c["duplicates"], c["out_of_order"], c["gaps"],
+            c["skipped_samples"], c["answered"]) == (1, 1, 1, 2, 4)
+    utimes = [round(u / 10000) for u, _ in driver.commands]
+    # The repeat of status 1 is answered again, with the same command.
+    assert utimes == [0, 1, 1, 4, 5]
+    assert driver.commands[1][1] == driver.commands[2][1]
+
+
+def test_serve_stops_on_a_non_finite_status(scorbot_config):
+    process, driver = _serve(scorbot_config)
+    driver.status(0)
+    driver.status(1, q=(0.0, np.nan, 0.0))
+    assert process.status == "bad_status"
+    assert "t = 0.0100 s is not finite" in process.reason
+    assert len(driver.commands) == 1  # nothing sent for the bad status
+
+
+def test_serve_stops_beyond_its_velocity_limit(scorbot_config):
+    process, driver = _serve(scorbot_config, max_velocity=2.0)
+    driver.status(0)
+    driver.status(1, v=(0.0, -2.5, 0.0))
+    assert process.status == "velocity_limit"
+    assert "joint 1 moves at -2.5 rad/s" in process.reason
+    assert len(driver.commands) == 1

@@ -1,0 +1,141 @@
+"""``chop-drake station`` and ``chop-drake serve`` as two processes over
+LCM's UDP multicast on the loopback interface, at real time.
+
+1. The Scorbot at 100 Hz: the station's log against the single-process
+   zoh simulation of the same config. With every command on time the
+   station applies the torque of sample k over [t_k, t_k+1), as the
+   simulation does, so the two runs agree to round-off; the tolerance is
+   what a one-sample transport delay changes (the single-process run with
+   ``hardware.delay_samples: 1`` against the one without), halved: a
+   missed deadline or two cannot fail the test, a station one sample late
+   does.
+2. The controller killed mid-run (SIGKILL) and restarted: the station
+   engages the brakes (zero torque, joints held) within one command
+   timeout, writes a log that says so, and tracks again after the restart.
+"""
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from chop_drake.configuration import load_config
+from chop_drake.simulation import simulate
+
+
+def _url():
+    return f"udpm://239.255.76.67:{random.randint(7700, 7999)}?ttl=0"
+
+
+def _start(command, config, out, url, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-W", "ignore", "-m", "chop_drake.cli", command,
+         str(config), "--lcm", url, "--out", str(out), "--quiet",
+         "--wait", "60", *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _finish(proc, timeout=120):
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, err
+
+
+def _load(folder):
+    metrics = json.loads((folder / "metrics.json").read_text())
+    with np.load(folder / "log.npz") as data:
+        log = {k: data[k] for k in data.files}
+    return metrics, log
+
+
+def _error(log, t0, t1):
+    mask = (log["t"] >= t0 - 1e-9) & (log["t"] <= t1 + 1e-9)
+    return np.abs(log["delta"][mask] - log["delta_ref"][mask]).max(axis=0)
+
+
+SCORBOT = "variant: zoh\nduration: {duration}\nparameter_change: null\n"
+
+
+def test_two_processes_match_the_single_process_run(tmp_path):
+    text = SCORBOT.format(duration=4.0)
+    config = tmp_path / "scorbot.yaml"
+    config.write_text(text)
+    url = _url()
+    station = _start("station", config, tmp_path / "station", url)
+    serve = _start("serve", config, tmp_path / "serve", url)
+    code_station, err_station = _finish(station)
+    code_serve, err_serve = _finish(serve)
+    assert (code_station, code_serve) == (0, 0), err_station + err_serve
+    metrics, log = _load(tmp_path / "station")
+    served, _ = _load(tmp_path / "serve")
+    assert metrics["status"] == "ok" and served["status"] == "ok"
+    assert served["deadlines"]["samples"] >= 400
+    for key in ("median_us", "p99_us", "max_us"):
+        assert served["latency"][key] > 0.0
+
+    runs = {}
+    for delay in (0, 1):
+        c = load_config(data=text + f"hardware: {{delay_samples: {delay}}}\n")
+        runs[delay] = simulate(c).log
+    window = (1.0, 4.0)
+    e_lcm = _error(log, *window)
+    e_sim, e_delayed = (_error(runs[d], *window) for d in (0, 1))
+    tolerance = np.abs(e_delayed - e_sim).max()
+    assert tolerance > 1e-6  # the delay is visible at all
+    # Half the delay's effect: a late-by-one station fails it.
+    assert np.abs(e_lcm - e_sim).max() <= 0.5 * tolerance, (
+        e_lcm, e_sim, e_delayed)
+    missed = metrics["deadlines"]["missed"]
+    if missed == 0:
+        # Every command on time: the same torques, the same trajectory.
+        sim_t = runs[0]["t"]
+        idx = np.searchsorted(sim_t, log["t"] - 1e-9)
+        np.testing.assert_allclose(log["delta"], runs[0]["delta"][idx],
+                                   atol=1e-9)
+
+
+def test_station_brakes_when_the_controller_dies_and_resumes(tmp_path):
+    config = tmp_path / "scorbot.yaml"
+    config.write_text(SCORBOT.format(duration=12.0))
+    url = _url()
+    timeout = 0.05
+    station = _start("station", config, tmp_path / "station", url,
+                     "--command-timeout", str(timeout))
+    first = _start("serve", config, tmp_path / "first", url)
+    # The first controller starts (a few seconds), then answers for a
+    # few more.
+    time.sleep(7.0)
+    assert first.poll() is None and station.poll() is None
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    second = _start("serve", config, tmp_path / "second", url)
+    code_station, err = _finish(station)
+    code_second, err2 = _finish(second)
+    assert code_station == 0, err
+    assert code_second == 0, err2
+    metrics, log = _load(tmp_path / "station")
+    events = metrics["events"]
+    kinds = [e["event"] for e in events]
+    assert kinds[:2] == ["timeout", "resumed"], events
+    brake = events[0]
+    # The brakes within one timeout (and a sample) of the last command.
+    assert brake["t"] - brake["last_command_t"] <= timeout + 0.01 + 1e-9
+    during = (log["t"] >= brake["t"]) & (log["t"] < events[1]["t"])
+    assert during.sum() >= 10
+    assert not log["tau"][during].any()  # zero torque
+    assert np.all(log["source"][during] == 2)
+    held = log["delta"][during]
+    assert np.abs(held - held[0]).max() < 1e-9  # the joints held
+    # Tracking again after the restart: the error shrinks to the end.
+    t_resume = events[1]["t"]
+    assert 12.0 - t_resume >= 3.0, "the restarted controller came too late"
+    e_resume = _error(log, t_resume, t_resume + 0.2).max()
+    e_end = _error(log, 11.0, 12.0).max()
+    assert e_end < 0.25 * e_resume and e_end < 2e-2, (e_resume, e_end)
