@@ -102,11 +102,12 @@ def make_law(config, model, dtype=np.float64):
 
 
 def add_choc_controller(builder, config, model, sensed, reference,
-                        feedthrough=None):
+                        feedthrough=None, transport_delay=False):
     """The config's CHOC as a :class:`ChocController` (the same block a
     user adds to a diagram of their own), connected to the sensed state and
-    the reference; returns ControllerPorts (``feedthrough``: the block's,
-    for a loop driven by status messages)."""
+    the reference; returns ControllerPorts (``feedthrough``,
+    ``transport_delay``: the block's, for a loop driven by status
+    messages)."""
     period = config.sample_period if config.variant == "zoh" else None
     n = model.n
     q0 = np.asarray(config.plant.initial_state[:n], dtype=float)
@@ -122,7 +123,7 @@ def add_choc_controller(builder, config, model, sensed, reference,
         initial_weights=config.initial_weights, design_pose=q0,
         critic_pose=q_ref0, sampled_design=design,
         hardware=config.hardware if period else None,
-        feedthrough=feedthrough,
+        feedthrough=feedthrough, transport_delay=transport_delay,
     ))
     _connect_reference(builder, ctrl, n, sensed, reference)
     logs = {}

@@ -249,6 +249,43 @@ def test_loop_with_compensated_delay_is_the_undelayed_loop(scorbot):
     assert r_delay > r0 + 0.2
 
 
+def test_emitted_torques_are_the_ones_applied_a_sample_later(scorbot):
+    """emit_computed (for a transport that applies each torque at the next
+    sample itself): what sample k emits is what the block without it
+    applies at sample k + 1, over random states and references; the
+    block without it applies zero at sample 0."""
+    config, model = scorbot
+    blocks = [_controller(config, model, learning=config.choc.learning,
+                          delay_samples=1, delay_compensation=True,
+                          feedthrough=True, emit_computed=emit)
+              for emit in (True, False)]
+    contexts = [b.CreateDefaultContext() for b in blocks]
+    rng = np.random.default_rng(3)
+    out = {True: [], False: []}
+    for k in range(6):
+        x = np.concatenate([[0.1, 0.6, -0.7] + 0.05 * rng.standard_normal(3),
+                            0.2 * rng.standard_normal(3)])
+        ref = [[0.1, 0.6, -0.7] + 0.05 * rng.standard_normal(3),
+               0.1 * rng.standard_normal(3), rng.standard_normal(3)]
+        for emit, block, ctx in zip((True, False), blocks, contexts,
+                                    strict=True):
+            ctx.SetTime(k * T)
+            block.GetInputPort("state").FixValue(ctx, x)
+            for name, value in zip(("delta_ref", "delta_ref_dot",
+                                    "delta_ref_ddot"), ref, strict=True):
+                block.GetInputPort(name).FixValue(ctx, value)
+            out[emit].append(np.concatenate([
+                block.GetOutputPort(name).Eval(ctx)
+                for name in ("tau_a", "tau_star")]))
+            block.set_packed_state(ctx, block.step(
+                block.get_packed_state(ctx), x, *ref, sample=k))
+    assert not np.any(out[False][0])
+    assert np.any(out[True][0])
+    np.testing.assert_array_equal(out[False][1:], out[True][:-1])
+    with pytest.raises(ValueError, match="emit_computed needs"):
+        _controller(config, model, delay_samples=1, emit_computed=True)
+
+
 def test_design_finds_the_stiffest_damped_theta(scorbot):
     """The default zoh design: the unscaled (hold) design's sampled loop
     is unstable (damping < 0: the chatter), the chosen scale meets the

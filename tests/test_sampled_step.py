@@ -281,8 +281,9 @@ def test_the_step_kernel_knows_every_option():
         "self", "law", "initial_weights", "sample_period", "delay_samples",
         "num_parameters", "hardware", "torque_limits", "delay_compensation",
         # feedthrough changes when the step's result is served (the events
-        # and output ports), not the step: the kernel is the same.
-        "observer_gains", "feedthrough"]
+        # and output ports), emit_computed which of its torques the ports
+        # serve, not the step: the kernel is the same.
+        "observer_gains", "feedthrough", "emit_computed"]
     assert {f.name for f in dataclasses.fields(HardwareConfig)} == {
         "preset", "float32", "encoder_counts", "gear_ratio",
         "finite_difference_velocity", "delay_samples", "pwm_bits",

@@ -147,9 +147,8 @@ def test_serve_repeats_drops_old_and_crosses_gaps(scorbot_config):
     assert (c["duplicates"], c["out_of_order"], c["gaps"],
             c["skipped_samples"], c["answered"]) == (1, 1, 1, 2, 4)
     utimes = [round(u / 10000) for u, _ in driver.commands]
-    # The repeat of status 1 is answered again, with the same command.
-    assert utimes == [0, 1, 1, 4, 5]
-    assert driver.commands[1][1] == driver.commands[2][1]
+    # One command per sample: not a second one for the repeat of status 1.
+    assert utimes == [0, 1, 4, 5]
 
 
 def test_serve_stops_on_a_non_finite_status(scorbot_config):

@@ -2,14 +2,14 @@
 LCM's UDP multicast on the loopback interface, at real time.
 
 1. The Scorbot at 100 Hz: the station's log against the single-process
-   zoh simulation of the same config. With every command on time the
-   station applies the torque of sample k over [t_k, t_k+1), as the
-   simulation does, so the two runs agree to round-off; the tolerance is
-   what a one-sample transport delay changes (the single-process run with
-   ``hardware.delay_samples: 1`` against the one without), halved: a
-   missed deadline or two cannot fail the test, a station one sample late
-   does.
-2. The controller killed mid-run (SIGKILL) and restarted: the station
+   zoh simulation of the same config, in lockstep (the torque of sample k
+   over [t_k, t_k+1)) and in real time with the one-sample transport
+   delay declared (``hardware.delay_samples: 1``: applied from t_k+1).
+   With every command on time the runs agree to round-off; the tolerance
+   is what one sample of delay changes (the single-process runs with
+   ``delay_samples`` 1 and 0), halved: a missed deadline or two cannot
+   fail the test, a station one sample off does.
+2. (slow) The controller killed mid-run (SIGKILL) and restarted: the station
    engages the brakes (zero torque, joints held) within one command
    timeout, writes a log that says so, and tracks again after the restart.
 """
@@ -22,6 +22,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from chop_drake.configuration import load_config
 from chop_drake.simulation import simulate
@@ -61,10 +62,18 @@ def _error(log, t0, t1):
 
 
 SCORBOT = "variant: zoh\nduration: {duration}\nparameter_change: null\n"
+# The one-sample transport delay declared: serve sends each command as
+# computed, designed and compensated for the delay; the station (timing
+# auto) applies it at the next tick.
+DELAYED = "hardware: {delay_samples: 1, delay_compensation: true}\n"
 
 
-def test_two_processes_match_the_single_process_run(tmp_path):
-    text = SCORBOT.format(duration=4.0)
+@pytest.mark.parametrize("extra,timing", [("", "lockstep"),
+                                          (DELAYED, "realtime")],
+                         ids=["lockstep", "realtime"])
+def test_two_processes_match_the_single_process_run(tmp_path, extra,
+                                                     timing):
+    text = SCORBOT.format(duration=4.0) + extra
     config = tmp_path / "scorbot.yaml"
     config.write_text(text)
     url = _url()
@@ -76,31 +85,33 @@ def test_two_processes_match_the_single_process_run(tmp_path):
     metrics, log = _load(tmp_path / "station")
     served, _ = _load(tmp_path / "serve")
     assert metrics["status"] == "ok" and served["status"] == "ok"
+    assert metrics["timing"] == timing
     assert served["deadlines"]["samples"] >= 400
     for key in ("median_us", "p99_us", "max_us"):
         assert served["latency"][key] > 0.0
 
-    runs = {}
-    for delay in (0, 1):
-        c = load_config(data=text + f"hardware: {{delay_samples: {delay}}}\n")
-        runs[delay] = simulate(c).log
+    same = simulate(load_config(data=text)).log
+    plain, delayed = (simulate(load_config(data=SCORBOT.format(
+        duration=4.0) + f"hardware: {{delay_samples: {d}}}\n")).log
+        for d in (0, 1))
     window = (1.0, 4.0)
-    e_lcm = _error(log, *window)
-    e_sim, e_delayed = (_error(runs[d], *window) for d in (0, 1))
-    tolerance = np.abs(e_delayed - e_sim).max()
+    e_lcm, e_sim = _error(log, *window), _error(same, *window)
+    # What one sample of delay does to the error, halved: a missed
+    # deadline or two cannot fail the test, a station a sample off does.
+    tolerance = 0.5 * np.abs(_error(delayed, *window)
+                             - _error(plain, *window)).max()
     assert tolerance > 1e-6  # the delay is visible at all
-    # Half the delay's effect: a late-by-one station fails it.
-    assert np.abs(e_lcm - e_sim).max() <= 0.5 * tolerance, (
-        e_lcm, e_sim, e_delayed)
-    missed = metrics["deadlines"]["missed"]
-    if missed == 0:
+    assert np.abs(e_lcm - e_sim).max() <= tolerance, (
+        e_lcm, e_sim, metrics["deadlines"], metrics["commands"],
+        metrics["late_statuses"])
+    if metrics["deadlines"]["missed"] == 0:
         # Every command on time: the same torques, the same trajectory.
-        sim_t = runs[0]["t"]
-        idx = np.searchsorted(sim_t, log["t"] - 1e-9)
-        np.testing.assert_allclose(log["delta"], runs[0]["delta"][idx],
+        idx = np.searchsorted(same["t"], log["t"] - 1e-9)
+        np.testing.assert_allclose(log["delta"], same["delta"][idx],
                                    atol=1e-9)
 
 
+@pytest.mark.slow
 def test_station_brakes_when_the_controller_dies_and_resumes(tmp_path):
     config = tmp_path / "scorbot.yaml"
     config.write_text(SCORBOT.format(duration=12.0))

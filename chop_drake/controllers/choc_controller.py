@@ -118,13 +118,19 @@ class ChocController(ControllerPortsMixin, Diagram):
             it; False: the torque held since the last sample (the zoh of a
             continuous plant). None: True on a discrete plant stepping at
             ``sample_period``, else False.
+        transport_delay: (sampled, with ``hardware.delay_samples: 1``)
+            the one-sample delay is the transport's: a driver applies each
+            command at its next tick. The block then outputs each torque
+            as it is computed (feedthrough), and its delay compensation
+            predicts for the transport's delay.
     """
 
     def __init__(self, plant_or_model, model_instance=None, *, torque_lower,
                  torque_upper, friction=None, options=None,
                  sample_period=None, adaptation=None, initial_weights="zero",
                  design_pose=None, critic_pose=None, design_poses=None,
-                 sampled_design=None, hardware=None, feedthrough=None):
+                 sampled_design=None, hardware=None, feedthrough=None,
+                 transport_delay=False):
         super().__init__()
         model, lower, upper = controller_model(
             plant_or_model, model_instance, torque_lower, torque_upper,
@@ -160,7 +166,9 @@ class ChocController(ControllerPortsMixin, Diagram):
                     model, law.q_critic, period, hw.observer_bandwidth)
                     if hw.velocity_observer else None),
                 feedthrough=(_discrete_at(plant_or_model, period)
-                             if feedthrough is None else bool(feedthrough)),
+                             if feedthrough is None and not transport_delay
+                             else bool(feedthrough or transport_delay)),
+                emit_computed=bool(transport_delay),
             ))
             self.feedforward = None
             systems = [core]

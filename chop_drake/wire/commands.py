@@ -1,10 +1,13 @@
 """``chop-drake serve`` and ``chop-drake station``: run a process, write
 its run folder on every exit, return the CLI's exit code."""
 
+import gc
+import os
 import sys
 import time
 
 from chop_drake.analysis.results import check_output_dir
+from chop_drake.configuration import ConfigError
 from chop_drake.wire.controller_loop import ControllerProcess, ServeOptions
 from chop_drake.wire.protocol import protocol_for
 from chop_drake.wire.records import SampleLog, StopSignals, write_wire_run
@@ -13,8 +16,23 @@ from chop_drake.wire.station import StationOptions, StationProcess
 EXIT_CODES = {"ok": 0, "interrupted": 130}
 
 
+def _pin(cpu):
+    """Runs the process on core ``cpu`` only (None: any)."""
+    if cpu is None:
+        return
+    try:
+        os.sched_setaffinity(0, {int(cpu)})
+    except (OSError, ValueError, AttributeError) as e:
+        raise ConfigError(f"--cpu {cpu}: {e}") from None
+
+
 def _run(process, config, args, name, t_stop, model):
     log = SampleLog()
+    _pin(args.cpu)
+    # What was built stays out of the garbage collector's way: a 1 kHz
+    # loop then never waits for a full collection of it.
+    gc.collect()
+    gc.freeze()
     start = time.perf_counter()
     with StopSignals() as signals:
         try:
@@ -74,7 +92,7 @@ def station_main(config, args):
     process = StationProcess(config, protocol, StationOptions(
         url=args.lcm, wait=args.wait, deadline=args.deadline,
         command_timeout=args.command_timeout,
-        realtime_rate=args.realtime_rate,
+        realtime_rate=args.realtime_rate, timing=args.timing,
         drop_commands=args.drop_commands))
     if not args.quiet:
         print(f"station: publishing {protocol.status_channel} every "

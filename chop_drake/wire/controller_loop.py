@@ -14,8 +14,8 @@ to publish the command computed from it (the sampled CHOC's step of
 that status, the block in feedthrough: the torque of sample k is a
 function of sample k's inputs; the continuous CHOC evaluated at t_k),
 and the pending sample update is then stored. A status older than the
-last one answered is dropped (``out_of_order``); a repeat of it is
-answered again with the same command (``duplicates``); statuses that
+last one answered is dropped (``out_of_order``), and so is a repeat of
+it (``duplicates``: its command was sent); statuses that
 arrive together are answered for the newest (``superseded``); a gap in
 the indices is crossed with the last status held (``gaps``).
 """
@@ -34,13 +34,8 @@ from chop_drake.configuration import ConfigError
 from chop_drake.diagram import add_choc_controller
 from chop_drake.systems.arms.registry import make_model
 from chop_drake.systems.reference import make_reference_source
-from chop_drake.wire.protocol import message_utime
+from chop_drake.wire.protocol import NEVER, message_utime
 from chop_drake.wire.records import latency_stats
-
-# The publisher's own period and offset (s): beyond any run, so that it
-# publishes only when the loop forces it (per-step publishing, its other
-# mode, would also publish at the zero-length steps of AdvanceTo).
-NEVER = 1e9
 
 
 @dataclasses.dataclass
@@ -75,9 +70,14 @@ def build_controller_loop(config, protocol, lcm):
         config.trajectory, model, config.duration))
     reference = {name: traj.GetOutputPort(name) for name in (
         "delta_ref", "delta_ref_dot", "delta_ref_ddot")}
-    ctrl = add_choc_controller(builder, config, model,
-                               state.get_output_port(0), reference,
-                               feedthrough=True)
+    # With hardware.delay_samples 1 the delay is the transport's (the
+    # driver applies each command at its next tick): the command leaves
+    # as computed.
+    ctrl = add_choc_controller(
+        builder, config, model, state.get_output_port(0), reference,
+        feedthrough=True,
+        transport_delay=(config.variant == "zoh"
+                         and config.hardware.delay_samples == 1))
     block = ctrl.systems["block"]
     sender = builder.AddNamedSystem("command_sender",
                                     protocol.command_sender())
@@ -187,9 +187,10 @@ class ControllerProcess:
             c["out_of_order"] += 1
             return self.t_last
         elif k == self._k:
+            # Answered already: its command is on the wire. (Publishing
+            # again would evaluate the block after the sample's update
+            # was stored: a second step, not the same command.)
             c["duplicates"] += 1
-            self.loop.publisher.ForcedPublish(
-                self._context_of(self.loop.publisher))
             return self.t_last
         else:
             if k > self._k + 1:

@@ -27,6 +27,9 @@ def add_wire_parsers(sub, func):
         p.add_argument("--deadline", type=float, default=None,
                        help="a command's deadline after its status (s; "
                        "default: the status period)")
+        p.add_argument("--cpu", type=int, default=None, metavar="N",
+                       help="run on core N only (Linux sched_setaffinity; "
+                       "default: any core)")
         p.add_argument("--quiet", action="store_true", help="no summary")
         p.set_defaults(func=func, wire=name)
         if name == "serve":
@@ -37,6 +40,15 @@ def add_wire_parsers(sub, func):
             p.add_argument("--command-timeout", type=float, default=0.05,
                            help="no valid command for this long engages "
                            "the brakes (s; default 0.05)")
+            p.add_argument("--timing",
+                           choices=("auto", "realtime", "lockstep"),
+                           default="auto",
+                           help="realtime: the command answering a status "
+                           "is applied from the next tick, if it came by "
+                           "then (a one-sample transport delay); lockstep: "
+                           "the plant waits for it and applies it at once; "
+                           "auto (default): realtime if the config has "
+                           "hardware.delay_samples: 1, else lockstep")
             p.add_argument("--realtime-rate", type=float, default=1.0,
                            help="simulated seconds per wall second "
                            "(default 1)")

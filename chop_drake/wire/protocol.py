@@ -42,6 +42,11 @@ from chop_drake.configuration import ConfigError
 from chop_drake.systems.arms.registry import arm_name
 from chop_drake.wire.options import DEFAULT_URL
 
+# An LcmPublisherSystem's own period and offset (s) here: beyond any run,
+# so that it publishes only when the loop forces it (per-step publishing,
+# its other mode, would also publish at the zero-length steps of
+# Simulator.AdvanceTo).
+NEVER = 1e9
 # The Franka Control Interface's period (s).
 PANDA_PERIOD = 0.001
 
@@ -133,5 +138,5 @@ def protocol_for(config):
                        command_channel=f"{prefix}_COMMAND", period=period)
 
 
-__all__ = ["ArmProtocol", "DEFAULT_URL", "PANDA_PERIOD", "message_utime",
-           "protocol_for"]
+__all__ = ["ArmProtocol", "DEFAULT_URL", "NEVER", "PANDA_PERIOD",
+           "message_utime", "protocol_for"]

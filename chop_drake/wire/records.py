@@ -13,22 +13,37 @@ from chop_drake.simulation import SimulationResult
 
 
 class SampleLog:
-    """Rows of named vectors, one per sample, as arrays at the end."""
+    """Rows of named vectors, one per sample, in preallocated arrays that
+    double when full (no object per sample: a 1 kHz loop's garbage
+    collector never has to walk the log)."""
 
-    def __init__(self):
-        self._rows = {}
+    def __init__(self, capacity=1024):
+        self._columns = {}
+        self._size = 0
+        self._capacity = int(capacity)
 
     def append(self, **row):
+        if self._size == self._capacity:
+            self._capacity *= 2
+            for name, column in self._columns.items():
+                grown = np.empty((self._capacity,) + column.shape[1:])
+                grown[:self._size] = column[:self._size]
+                self._columns[name] = grown
+        k = self._size
         for name, value in row.items():
-            self._rows.setdefault(name, []).append(
-                np.array(value, dtype=float, copy=True))
+            column = self._columns.get(name)
+            if column is None:
+                column = self._columns[name] = np.full(
+                    (self._capacity,) + np.shape(value), np.nan)
+            column[k] = value
+        self._size += 1
 
     def __len__(self):
-        rows = self._rows.get("t")
-        return 0 if rows is None else len(rows)
+        return self._size
 
     def arrays(self):
-        return {name: np.asarray(rows) for name, rows in self._rows.items()}
+        return {name: column[:self._size].copy()
+                for name, column in self._columns.items()}
 
 
 def latency_stats(seconds):

@@ -1,22 +1,27 @@
 """``station``: the simulated arm as a driver process.
 
-The station's diagram is the plant of the config with its disturbance,
-load change, encoder and driver effects, and the reference (for the log
-and the verdict only)::
+The plant of the config (:func:`~chop_drake.wire.station_diagram.
+build_station`) keeps the driver's clock: at each tick t_k = k T it
+publishes the status (the measured q, v and the torque applied), the
+:class:`~chop_drake.wire.gate.CommandGate` chooses the torque of
+[t_k, t_k+1), and the plant advances to t_k+1 with it. ``timing``:
 
-    tau (the command gate's) --> [pwm] --> [actuator fault] --> plant
-    disturbance --tau_d--> plant --state--> [encoder] --> status
+- ``realtime`` (the default, a real driver's): the torque of
+  [t_k, t_k+1) is the command answering the status of t_k-1, if it came
+  before the tick t_k (else the newest held, or zero with the brakes on
+  after the command timeout); the plant advances while the controller
+  computes, and the station then waits on the LCM socket until the wall
+  clock reaches t_k+1, timing each command's arrival. A one-sample
+  transport delay, as ``hardware.delay_samples: 1`` in one process.
+- ``lockstep``: the station waits for the command answering the status
+  of t_k (up to the deadline) and applies it over [t_k, t_k+1), as the
+  single-process zoh run does; the Simulator keeps real time
+  (``set_target_realtime_rate``) while controller and plant together fit
+  in a period.
 
-It runs at real time (``Simulator.set_target_realtime_rate(1)``). At each
-sample t_k = k T it publishes the status (the measured q, v and the torque
-applied), waits for the command of sample k until its deadline (T after
-the status by default), lets the :class:`~chop_drake.wire.gate.CommandGate`
-choose the torque (the command, the newest one held, or zero torque with
-the brakes on after the command timeout: the joints held where they are),
-and advances the plant to t_{k+1} with it. Before the first sample it
-publishes the status of t = 0 every period until a command answers it
-(or ``wait`` s pass); after the last it publishes the status of t =
-duration, which ends a controller.
+Before the first tick it publishes the status of t = 0 every period until
+a command answers it (or ``wait`` s pass); after the last it publishes the
+status of t = duration, which ends a controller.
 """
 
 import dataclasses
@@ -25,108 +30,18 @@ import time
 import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmPublisherSystem
-from pydrake.systems.primitives import Demultiplexer
 
 from chop_drake.analysis.windows import load_schedule
-from chop_drake.diagram import make_plant
-from chop_drake.systems.arms.registry import make_model
-from chop_drake.systems.disturbance import make_disturbance_source
-from chop_drake.systems.hardware import ActuatorFault, Encoder, PwmQuantizer
-from chop_drake.systems.reference import make_reference_source
+from chop_drake.configuration import ConfigError
 from chop_drake.tracking import TrackingVerdict
-from chop_drake.wire.controller_loop import NEVER
 from chop_drake.wire.gate import CommandGate
 from chop_drake.wire.records import latency_stats
+from chop_drake.wire.station_diagram import build_station
 
-
-@dataclasses.dataclass
-class StationHandles:
-    """The station's diagram and its parts (TrackingVerdict reads
-    ``plant``, ``trajectory``, ``model`` and ``n``)."""
-
-    diagram: object
-    plant: object
-    trajectory: object
-    measured: object  # the status's [q; v] output port
-    tau: object  # the diagram's torque input port
-    model: object
-    n: int
-    publisher: object  # the status's LcmPublisherSystem
-
-
-def build_station(config, protocol, lcm):
-    """The station diagram of ``config`` (a completed, validated Config)
-    publishing ``protocol``'s status on ``lcm``."""
-    builder = DiagramBuilder()
-    model = make_model(config.robot)
-    n = model.n
-    plant = builder.AddNamedSystem("plant", make_plant(config))
-    traj = builder.AddNamedSystem("trajectory", make_reference_source(
-        config.trajectory, model, config.duration))
-    hw = config.hardware
-    applied = None
-    if config.variant == "zoh" and hw.pwm_bits > 0:
-        pwm = builder.AddNamedSystem(
-            "pwm", PwmQuantizer(hw.pwm_bits, config.chi1, config.chi2))
-        applied = pwm.GetOutputPort("tau")
-        tau_in = pwm.GetInputPort("tau_in")
-    if config.actuator_fault is not None:
-        fault = builder.AddNamedSystem("actuator_fault", ActuatorFault(
-            config.actuator_fault, config.chi1, config.chi2))
-        if applied is None:
-            tau_in = fault.GetInputPort("tau_in")
-        else:
-            builder.Connect(applied, fault.GetInputPort("tau_in"))
-        applied = fault.GetOutputPort("tau")
-    if applied is None:
-        tau_in = plant.GetInputPort("tau")
-    else:
-        builder.Connect(applied, plant.GetInputPort("tau"))
-    tau = builder.ExportInput(tau_in, "tau")
-    tau_d = make_disturbance_source(builder, config.disturbance, n)
-    if tau_d is not None:
-        builder.Connect(tau_d, plant.GetInputPort("tau_d"))
-    measured = plant.GetOutputPort("state")
-    if config.variant == "zoh" and hw.any_sensor_effect:
-        encoder = builder.AddNamedSystem("encoder", Encoder(
-            hw, config.sample_period, config.plant.initial_state))
-        builder.Connect(measured, encoder.GetInputPort("state"))
-        measured = encoder.GetOutputPort("measured_state")
-    publisher = _add_status_publisher(builder, protocol, lcm, measured,
-                                      tau_in)
-    diagram = builder.Build()
-    diagram.set_name("chop_drake_station")
-    return StationHandles(diagram=diagram, plant=plant, trajectory=traj,
-                          measured=measured,
-                          tau=diagram.get_input_port(tau), model=model, n=n,
-                          publisher=publisher)
-
-
-def _add_status_publisher(builder, protocol, lcm, measured, tau):
-    """[q; v] and the torque input into Drake's status sender and an
-    LcmPublisherSystem that publishes when forced (at each sample)."""
-    n = protocol.n
-    split = builder.AddNamedSystem("measured_split", Demultiplexer([n, n]))
-    builder.Connect(measured, split.get_input_port(0))
-    sender = builder.AddNamedSystem("status_sender", protocol.status_sender())
-    inputs = {"position_measured": split.get_output_port(0),
-              "position_commanded": split.get_output_port(0),
-              "velocity_measured": split.get_output_port(1),
-              "velocity_estimated": split.get_output_port(1),
-              "velocity_commanded": split.get_output_port(1)}
-    for name, port in inputs.items():
-        if sender.HasInputPort(name):
-            builder.Connect(port, sender.GetInputPort(name))
-    builder.ConnectToSame(tau, sender.GetInputPort("torque_commanded"))
-    builder.ConnectToSame(tau, sender.GetInputPort("torque_measured"))
-    publisher = builder.AddNamedSystem("status", LcmPublisherSystem.Make(
-        channel=protocol.status_channel, lcm_type=protocol.status_type,
-        lcm=lcm, publish_period=NEVER, publish_offset=NEVER,
-        use_cpp_serializer=True))
-    builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return publisher
+# The log's ``source`` codes: the torque of each sample came from the
+# awaited command, the newest one held, the timeout (zero, brakes on), or
+# the start (zero: nothing can have come yet, with timing realtime).
+SOURCES = ("command", "held", "timeout", "start")
 
 
 @dataclasses.dataclass
@@ -142,8 +57,17 @@ class StationOptions:
     # The command timeout (s): no valid command for this long engages the
     # brakes (zero torque, joints held).
     command_timeout: float = 0.05
-    # The real-time rate (1: real time).
+    # The real-time rate (1: real time; 0: as fast as the commands come).
     realtime_rate: float = 1.0
+    # realtime: the driver's clock; the command answering the status of
+    # t_k is applied from the tick t_k+1 on, if it came by then (the plant
+    # advances while the controller computes). lockstep: the plant waits
+    # for it (up to the deadline) and applies it over [t_k, t_k+1), as the
+    # single-process zoh run does; real time only while controller and
+    # plant together fit in a period.
+    # auto: realtime when the config has hardware.delay_samples: 1 (the
+    # controller then expects the transport's delay), else lockstep.
+    timing: str = "auto"
     # Commands dropped on purpose, as a lossy link would: [t0, count]
     # (the first ``count`` commands received after t0 s), or None.
     drop_commands: tuple = None
@@ -158,7 +82,23 @@ class StationProcess:
         self.handles = h = build_station(config, protocol, self.lcm)
         self.simulator = Simulator(h.diagram)
         ApplySimulatorConfig(config.simulator, self.simulator)
-        self.simulator.set_target_realtime_rate(options.realtime_rate)
+        if options.timing not in ("auto", "realtime", "lockstep"):
+            raise ConfigError(f"station timing must be auto, realtime or "
+                              f"lockstep, got {options.timing!r}")
+        if options.timing == "auto":
+            delayed = (config.variant == "zoh"
+                       and config.hardware.delay_samples == 1)
+            options = dataclasses.replace(
+                options, timing="realtime" if delayed else "lockstep")
+            self.options = options
+        if not (np.isfinite(options.realtime_rate)
+                and options.realtime_rate >= 0):
+            raise ConfigError(f"--realtime-rate must be >= 0, got "
+                              f"{options.realtime_rate:g}")
+        # Lockstep paces itself with the Simulator; realtime waits on the
+        # LCM socket until each tick (and so times each command's arrival).
+        self.simulator.set_target_realtime_rate(
+            options.realtime_rate if options.timing == "lockstep" else 0.0)
         self.context = self.simulator.get_mutable_context()
         self.plant_context = h.plant.GetMyMutableContextFromRoot(
             self.context)
@@ -177,6 +117,18 @@ class StationProcess:
         self.t = 0.0
         self.tracking = TrackingVerdict(h, config)
         self.lcm.Subscribe(protocol.command_channel, self._on_command)
+        self._warm_up()
+
+    def _warm_up(self):
+        """Advances a copy of the plant by one period, so that the first
+        tick does not pay for compiling or loading its kernels."""
+        simulator = Simulator(self.handles.diagram)
+        context = simulator.get_mutable_context()
+        self.handles.tau.FixValue(context, np.zeros(self.handles.n))
+        self.handles.plant.SetDeltaState(
+            self.handles.plant.GetMyMutableContextFromRoot(context),
+            self.config.plant.initial_state)
+        simulator.AdvanceTo(self.protocol.period)
 
     def _on_command(self, data):
         arrival = time.perf_counter()
@@ -201,9 +153,10 @@ class StationProcess:
         publisher.ForcedPublish(self._publisher_context)
         return time.perf_counter(), self._measured()
 
-    def _collect(self, k, t_pub):
-        """Offers the inbox's commands to the gate for sample k."""
-        due = t_pub + self.deadline
+    def _collect(self, k, t_pub, due=None):
+        """Offers the inbox's commands to the gate for sample k (on time:
+        arrived by ``due``, else by the deadline after ``t_pub``)."""
+        due = t_pub + self.deadline if due is None else due
         for utime, tau, arrival in self.inbox:
             kind = self.gate.offer(utime, tau, k, on_time=arrival <= due)
             if kind == "on_time" and self._timed != k:
@@ -229,6 +182,7 @@ class StationProcess:
             t_pub, _ = self._publish_status(0, zero)
             self.round_trips.clear()
             self._timed = None
+            self._t_pub0 = t_pub
             if self._wait_for_command(0, t_pub, t_pub + self.protocol.period):
                 return True
         return False
@@ -246,22 +200,35 @@ class StationProcess:
         self.simulator.ResetStatistics()
         changes = dict(load_schedule(c))
         steps = int(round(c.duration / p.period))
+        lockstep = self.options.timing == "lockstep"
+        rate = self.options.realtime_rate
         tau = np.zeros(h.n)
-        wall0 = time.perf_counter()
+        self._wall0 = time.perf_counter()
         for k in range(steps):
             self.t = t = k * p.period
             for t_change in [x for x in changes if x <= t + 1e-12]:
                 h.plant.SetLoadFactor(self.plant_context,
                                       changes.pop(t_change))
             if k > 0:
-                now = time.perf_counter()
-                if now - wall0 > t / self.options.realtime_rate + p.period:
+                lag = time.perf_counter() - self._wall0 - (
+                    t / rate if rate > 0 else 0.0)
+                if rate > 0 and lag > 0.5 * p.period:
+                    # A late tick slips the clock (no burst of statuses to
+                    # catch up): counted.
                     self.late_statuses += 1
+                    self._wall0 += lag
                 t_pub, measured = self._publish_status(k, tau)
-                self._wait_for_command(k, t_pub, t_pub + self.deadline)
+                if lockstep:
+                    self._wait_for_command(k, t_pub, t_pub + self.deadline)
             else:
-                measured = self._measured()
-            tau, source = self.gate.decide(k, t)
+                t_pub, measured = self._t_pub0, self._measured()
+            if lockstep:
+                tau, source = self.gate.decide(k, t)
+            elif k == 0:
+                tau, source = np.zeros(h.n), "start"
+            else:
+                # The command of sample k - 1 had until this tick.
+                tau, source = self.gate.decide(k - 1, t)
             self._log(log, t, measured, tau, source)
             if stop():
                 return self._end(stop, "")
@@ -274,6 +241,8 @@ class StationProcess:
             if held is not None:
                 held[h.n:] = 0.0
                 h.plant.SetDeltaState(self.plant_context, held)
+            if not lockstep:
+                self._wait_for_tick(k, t_pub, (k + 1) * p.period)
         self.t = steps * p.period
         self._publish_status(steps, tau)
         if self._check(self.t):
@@ -282,6 +251,20 @@ class StationProcess:
             last = self.gate.events[-1].get("last_command_t")
             self._end(stop, f"the controller stopped answering: no command "
                       f"since t = {last} s; the brakes are on")
+
+    def _wait_for_tick(self, k, t_pub, t_next):
+        """Real time: collects the commands that come until the wall
+        clock reaches the tick of t_next (sample k's deadline)."""
+        rate = self.options.realtime_rate
+        # As fast as possible: until the command, or its deadline.
+        tick = (self._wall0 + t_next / rate if rate > 0
+                else t_pub + self.deadline)
+        while True:
+            self._collect(k, t_pub, tick)
+            left = tick - time.perf_counter()
+            if left <= 0 or (rate <= 0 and self.gate.has_current()):
+                return
+            self.lcm.HandleSubscriptions(max(1, int(np.ceil(left * 1e3))))
 
     def _measured(self):
         system = self.handles.measured.get_system()
@@ -309,7 +292,7 @@ class StationProcess:
             h.trajectory.GetMyContextFromRoot(self.context))
         log.append(t=t, delta=x[:h.n], psi=x[h.n:], delta_ref=ref,
                    measured=measured[:h.n], tau_cmd=tau, tau=tau,
-                   source=["command", "held", "timeout"].index(source))
+                   source=SOURCES.index(source))
 
     def _end(self, stop, reason):
         if stop():
@@ -335,6 +318,7 @@ class StationProcess:
                           "deadline_us": self.deadline * 1e6},
             "events": list(self.gate.events),
             "late_statuses": self.late_statuses,
+            "timing": self.options.timing,
             "tracking": self.tracking.as_dict(),
             "protocol": {"kind": self.protocol.kind,
                          "status_channel": self.protocol.status_channel,

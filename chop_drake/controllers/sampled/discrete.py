@@ -108,7 +108,8 @@ class DiscreteChoc(LeafSystem):
     def __init__(self, law, initial_weights, sample_period,
                  delay_samples=0, num_parameters=0, hardware=None,
                  torque_limits=None, delay_compensation=False,
-                 observer_gains=None, feedthrough=False):
+                 observer_gains=None, feedthrough=False,
+                 emit_computed=False):
         """
         Args:
             law: a :class:`chop_drake.controllers.choc.law.ChocLaw` (its
@@ -137,6 +138,12 @@ class DiscreteChoc(LeafSystem):
                 reads the torque computed from x(t_k). Off: the outputs
                 are the held state (the zero-order hold of a continuous
                 plant; on a discrete plant that adds a sample of delay).
+            emit_computed: (feedthrough, delay_samples 1) the tau_a and
+                tau_star outputs are the torques computed at this sample,
+                not the ones applied (computed a sample earlier): for a
+                transport that applies each torque at the next sample
+                itself (a driver's next tick), so that the delay is the
+                transport's, and the delay compensation predicts for it.
         """
         super().__init__()
         if not sample_period > 0:
@@ -147,6 +154,9 @@ class DiscreteChoc(LeafSystem):
             )
         if delay_compensation and delay_samples != 1:
             raise ValueError("delay_compensation needs delay_samples = 1")
+        if emit_computed and not (feedthrough and delay_samples == 1):
+            raise ValueError("emit_computed needs feedthrough and "
+                             "delay_samples = 1")
         self._law = law
         c, n, nw = law.c, law.n, law.num_weights
         self._n = n
@@ -232,8 +242,14 @@ class DiscreteChoc(LeafSystem):
         )
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self.StoreNext)
+        emitted = dict(self._slices)
+        if emit_computed:
+            # The step leaves the torques it computed in "pending".
+            p = self._slices["pending"]
+            emitted["tau_a"] = slice(p.start, p.start + n)
+            emitted["tau_star"] = slice(p.start + n, p.stop)
         for name in _OUTPUTS:
-            sl = self._slices[name]
+            sl = emitted[name]
             self.DeclareVectorOutputPort(
                 name=name, size=sl.stop - sl.start,
                 calc=lambda context, output, sl=sl: output.SetFromVector(
