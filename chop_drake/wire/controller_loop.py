@@ -274,6 +274,16 @@ class ControllerProcess:
         else:
             self.status, self.reason = "lost_peer", reason
 
+    def _prefetch_counts(self):
+        """The learner thread's lookups: answered, and not computed in
+        time (None without the thread)."""
+        block = self.loop.ports["tau_cmd"][0]
+        step = getattr(block.critic, "sampled_step", None)
+        prefetch = getattr(step, "prefetch", None)
+        if prefetch is None:
+            return None
+        return {"hits": prefetch.hits, "misses": prefetch.misses}
+
     def record(self):
         """metrics.json's serve entries."""
         return {
@@ -282,6 +292,7 @@ class ControllerProcess:
                           "missed": self.counts["missed_deadlines"],
                           "deadline_us": self.deadline * 1e6},
             "statuses": dict(self.counts),
+            "learner_thread": self._prefetch_counts(),
             "protocol": {"kind": self.protocol.kind,
                          "status_channel": self.protocol.status_channel,
                          "command_channel": self.protocol.command_channel,

@@ -42,6 +42,8 @@ from chop_drake.wire.station_diagram import build_station
 # awaited command, the newest one held, the timeout (zero, brakes on), or
 # the start (zero: nothing can have come yet, with timing realtime).
 SOURCES = ("command", "held", "timeout", "start")
+# The poll interval (s) of the last millisecond before a tick or deadline.
+POLL = 5e-5
 
 
 @dataclasses.dataclass
@@ -109,7 +111,10 @@ class StationProcess:
                          else options.deadline)
         self.inbox = []
         self.round_trips = []
-        self._timed = None  # the sample whose round trip is recorded
+        # Each tick's own work (s): status, gate, log, the plant's advance.
+        self.tick_work = []
+        # Sample -> when its status was published (until answered).
+        self._published = {}
         self._publisher_context = None
         self.late_statuses = 0
         self.dropped = 0
@@ -151,7 +156,10 @@ class StationProcess:
             self._publisher_context = publisher.GetMyContextFromRoot(
                 self.context)
         publisher.ForcedPublish(self._publisher_context)
-        return time.perf_counter(), self._measured()
+        t_pub = time.perf_counter()
+        self._published[k] = t_pub
+        self._published.pop(k - 1000, None)
+        return t_pub, self._measured()
 
     def _collect(self, k, t_pub, due=None):
         """Offers the inbox's commands to the gate for sample k (on time:
@@ -159,9 +167,11 @@ class StationProcess:
         due = t_pub + self.deadline if due is None else due
         for utime, tau, arrival in self.inbox:
             kind = self.gate.offer(utime, tau, k, on_time=arrival <= due)
-            if kind == "on_time" and self._timed != k:
-                self._timed = k
-                self.round_trips.append(arrival - t_pub)
+            if kind in ("on_time", "late"):
+                # The first command answering each status, on time or not.
+                sent = self._published.pop(self.gate.sample_of(utime), None)
+                if sent is not None:
+                    self.round_trips.append(arrival - sent)
         self.inbox.clear()
 
     def _wait_for_command(self, k, t_pub, until):
@@ -169,7 +179,7 @@ class StationProcess:
             left = until - time.perf_counter()
             if left <= 0:
                 return False
-            self.lcm.HandleSubscriptions(max(1, int(np.ceil(left * 1e3))))
+            self._handle(left)
             self._collect(k, t_pub)
         return True
 
@@ -180,8 +190,6 @@ class StationProcess:
         zero = np.zeros(self.handles.n)
         while time.perf_counter() < end and not stop():
             t_pub, _ = self._publish_status(0, zero)
-            self.round_trips.clear()
-            self._timed = None
             self._t_pub0 = t_pub
             if self._wait_for_command(0, t_pub, t_pub + self.protocol.period):
                 return True
@@ -205,6 +213,7 @@ class StationProcess:
         tau = np.zeros(h.n)
         self._wall0 = time.perf_counter()
         for k in range(steps):
+            tick = time.perf_counter()
             self.t = t = k * p.period
             for t_change in [x for x in changes if x <= t + 1e-12]:
                 h.plant.SetLoadFactor(self.plant_context,
@@ -241,6 +250,7 @@ class StationProcess:
             if held is not None:
                 held[h.n:] = 0.0
                 h.plant.SetDeltaState(self.plant_context, held)
+            self.tick_work.append(time.perf_counter() - tick)
             if not lockstep:
                 self._wait_for_tick(k, t_pub, (k + 1) * p.period)
         self.t = steps * p.period
@@ -264,7 +274,20 @@ class StationProcess:
             left = tick - time.perf_counter()
             if left <= 0 or (rate <= 0 and self.gate.has_current()):
                 return
-            self.lcm.HandleSubscriptions(max(1, int(np.ceil(left * 1e3))))
+            if self.gate.has_current():
+                # Sample k's command is in: sleep to the tick (what comes
+                # meanwhile is handled then).
+                time.sleep(left)
+                continue
+            self._handle(left)
+
+    def _handle(self, left):
+        """Handles LCM for up to ``left`` s: HandleSubscriptions counts
+        whole milliseconds, so below one it polls."""
+        if left >= 1e-3:
+            self.lcm.HandleSubscriptions(int(left * 1e3))
+        elif self.lcm.HandleSubscriptions(0) == 0:
+            time.sleep(min(left, POLL))
 
     def _measured(self):
         system = self.handles.measured.get_system()
@@ -309,6 +332,7 @@ class StationProcess:
         """metrics.json's station entries."""
         return {
             "round_trip": latency_stats(self.round_trips),
+            "tick_work": latency_stats(self.tick_work),
             "commands": dict(self.gate.counts, dropped_on_purpose=self.dropped),
             "deadlines": {"samples": self.gate.counts["applied"]
                           + self.gate.counts["held"]

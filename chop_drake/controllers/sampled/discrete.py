@@ -314,9 +314,10 @@ class DiscreteChoc(LeafSystem):
         """The discrete state as the one vector :meth:`step` maps, from a
         Context or a DiscreteValues (e.g. what
         ``EvalUniquePeriodicDiscreteUpdate`` returns)."""
-        get = (state.get_discrete_state if hasattr(state, "get_discrete_state")
-               else state.get_vector)
-        return np.concatenate([get(g).value() for g in self._groups.values()])
+        values = (state.get_discrete_state()
+                  if hasattr(state, "get_discrete_state") else state)
+        return np.concatenate([values.value(g)
+                               for g in self._groups.values()])
 
     def set_packed_state(self, state, packed):
         """Writes a :meth:`get_packed_state` vector into ``state`` (a
@@ -324,9 +325,7 @@ class DiscreteChoc(LeafSystem):
         if hasattr(state, "get_mutable_discrete_state"):
             state = state.get_mutable_discrete_state()
         for name, g in self._groups.items():
-            state.get_mutable_vector(g).SetFromVector(
-                packed[self._slices[name]]
-            )
+            state.set_value(g, packed[self._slices[name]])
 
     def step(self, xd, x, qr, qdr, qddr, sample=0, Gc=None):
         """One sample (the ``sample``-th): the next discrete state from the

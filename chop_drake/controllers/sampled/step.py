@@ -26,6 +26,7 @@ from chop_drake.controllers.sampled.step_chain import (
     chain_unsupported,
 )
 from chop_drake.controllers.sampled.step_general import general_step
+from chop_drake.controllers.sampled.step_packing import packing
 from chop_drake.systems.arms.scorbot import ScorbotModel
 from chop_drake.systems.hardware import GEAR_RATIO
 
@@ -152,6 +153,7 @@ class SampledStep:
         self.kernel = sk.sampled_step if self.fused else None
         self.constants = self._constants()
         self.recording = None
+        self._layouts = {}  # id(slices) -> (slices, _Gather)
         thread = (law.c.learning_thread if learner_thread is None
                   else learner_thread)
         # The learner's thread (general sequencer only; None: none), which
@@ -341,32 +343,33 @@ output ({o}): tau_a, tau* (applied), psi*, bellman (2),
             sample: the sample's index (the step's schedule block).
             Gc, stack: as for :meth:`run`.
         """
-        n, sl, nw = self.n, slices, self.law.num_weights
         xd = np.asarray(xd, dtype=float)
-        observer = (xd[sl["observer"]] if self.gains is not None
-                    else np.zeros(3 * n))
-        schedule = xd[sl["schedule"]]
-        state = np.concatenate([
-            xd[sl["weights"]], xd[sl["psi_star"]], xd[sl["pending"]],
-            xd[sl["memory"]], xd[sl["tau_a"]], xd[sl["tau_star"]], observer,
-            [sample, sample % self.learning_period, schedule[0],
-             schedule[1], xd[sl["bellman_error"]][1]]])
+        g = self._gather(slices)
+        state = np.empty(self.state_size)
+        state[:g.held_end] = xd[g.state_from]
+        if g.observer is not None:
+            state[g.held_end:g.sched] = xd[g.observer]
+        else:
+            state[g.held_end:g.sched] = 0.0
+        schedule = xd[g.schedule]
+        state[g.sched:] = (sample, sample % self.learning_period,
+                           schedule[0], schedule[1], xd[g.residual])
         new, out, extra = self._run(
             state, self.sensed_input(x, qr, qdr, qddr), Gc, stack)
-        new, out = new.astype(float), out.astype(float)
-        o = sk.state_offsets(n, nw)
         xn = xd.copy()
-        xn[sl["weights"]] = new[:nw]
-        xn[sl["psi_star"]] = new[o[1]:o[2]]
-        xn[sl["pending"]] = new[o[2]:o[3]]
-        xn[sl["memory"]] = new[o[3]:o[5]]
-        if self.gains is not None:
-            xn[sl["observer"]] = new[o[6]:o[7]]
-        s = o[7]
-        xn[sl["schedule"]] = new[[s + sk.SC_STOPPED, s + sk.SC_RUNS]]
-        xn[sl["tau_a"]], xn[sl["tau_star"]] = out[:n], out[n:2 * n]
-        xn[sl["bellman_error"]] = out[3 * n:3 * n + 2]
+        xn[g.state_to] = new[g.state_back]
+        xn[g.out_to] = out[g.out_back]
         return xn, extra
+
+    def _gather(self, slices):
+        """:func:`step_packing.packing` of DiscreteChoc's group
+        ``slices`` (cached per slices dict)."""
+        cached = self._layouts.get(id(slices))
+        if cached is None or cached[0] is not slices:
+            cached = (slices, packing(slices, self.n, self.law.num_weights,
+                                      self.gains is not None))
+            self._layouts[id(slices)] = cached
+        return cached[1]
 
 
 def learning_stop(until, period):
