@@ -167,3 +167,73 @@ def test_serve_stops_beyond_its_velocity_limit(scorbot_config):
     assert process.status == "velocity_limit"
     assert "joint 1 moves at -2.5 rad/s" in process.reason
     assert len(driver.commands) == 1
+
+
+class _FakeController:
+    """Answers the station's statuses on memq:// from a script: per sample
+    k, the torques to send (None: no answer)."""
+
+    def __init__(self, station, script):
+        self.station, self.script = station, script
+        station.lcm.Subscribe("IIWA_STATUS", self._on_status)
+
+    def _on_status(self, data):
+        k = round(message_utime(data) / 10000)
+        tau = self.script(k)
+        if tau is None:
+            return
+        m = lcmt_iiwa_command()
+        m.utime = k * 10000
+        m.num_joints = 0
+        m.joint_position = []
+        m.num_torques = len(tau)
+        m.joint_torque = list(tau)
+        self.station.lcm.Publish("IIWA_COMMAND", m.encode())
+
+
+def test_station_refuses_bad_commands_holds_and_brakes():
+    from chop_drake.wire.station import SOURCES, StationOptions, StationProcess
+
+    config = load_config(data=SCORBOT_ZOH + "parameter_change: null\n")
+    config.duration = 0.5
+    station = StationProcess(config, protocol_for(config), StationOptions(
+        url="memq://", realtime_rate=0.0, timing="lockstep",
+        command_timeout=0.05, deadline=0.002))
+    good = [0.1, 0.2, -0.1]
+
+    def script(k):
+        if k == 5:
+            return [np.nan, 0.0, 0.0]
+        if k == 6:
+            return [0.1, 5.0, 0.0]  # beyond chi2 = 0.9
+        if k == 7:
+            return [0.1, 0.2]  # the wrong joint count
+        if 20 <= k < 30:
+            return None  # the controller is silent for 10 samples
+        return good
+
+    _FakeController(station, script)
+    log = SampleLog()
+    station.run(log)
+    station.finish_status()
+    record = station.record()
+    c = record["commands"]
+    assert (c["rejected_nan"], c["rejected_bounds"],
+            c["rejected_malformed"]) == (1, 1, 1)
+    source = [SOURCES[int(s)] for s in log.arrays()["source"]]
+    tau = log.arrays()["tau"]
+    # The refused samples hold the newest valid command.
+    assert source[5:8] == ["held"] * 3
+    np.testing.assert_array_equal(tau[5:8], [good] * 3)
+    # Silent from 20: held for 4 samples; at 24 the newest (19) is 5
+    # samples (the 0.05 s timeout) old -> brakes (zero torque) until the
+    # on-time command of sample 30.
+    assert source[20:24] == ["held"] * 4
+    assert source[24:30] == ["timeout"] * 6 and not tau[24:30].any()
+    held = log.arrays()["delta"][24:30]
+    assert np.abs(held - held[0]).max() < 1e-12  # the joints held
+    assert source[30] == "command"
+    assert [e["event"] for e in record["events"]] == ["timeout", "resumed"]
+    assert record["events"][0]["t"] == pytest.approx(0.24)
+    assert record["events"][0]["last_command_t"] == pytest.approx(0.19)
+    assert station.status == "ok"

@@ -150,3 +150,26 @@ def test_station_brakes_when_the_controller_dies_and_resumes(tmp_path):
     e_resume = _error(log, t_resume, t_resume + 0.2).max()
     e_end = _error(log, 11.0, 12.0).max()
     assert e_end < 0.25 * e_resume and e_end < 2e-2, (e_resume, e_end)
+
+
+@pytest.mark.slow
+def test_station_survives_a_burst_of_dropped_commands(tmp_path):
+    config = tmp_path / "scorbot.yaml"
+    config.write_text(SCORBOT.format(duration=4.0))
+    url = _url()
+    # 30 commands lost on the link from t = 2 s: 0.3 s at 100 Hz, beyond
+    # the 0.05 s timeout.
+    station = _start("station", config, tmp_path / "station", url,
+                     "--drop-commands", "2.0", "30")
+    serve = _start("serve", config, tmp_path / "serve", url)
+    code_station, err = _finish(station)
+    code_serve, err2 = _finish(serve)
+    assert (code_station, code_serve) == (0, 0), err + err2
+    metrics, log = _load(tmp_path / "station")
+    assert metrics["commands"]["dropped_on_purpose"] == 30
+    assert [e["event"] for e in metrics["events"]] == ["timeout", "resumed"]
+    brake, resume = metrics["events"]
+    assert 2.0 <= brake["t"] <= 2.0 + 0.05 + 0.02
+    assert resume["t"] == pytest.approx(2.0 + 0.3, abs=0.03)
+    assert metrics["status"] == "ok"
+

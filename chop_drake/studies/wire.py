@@ -91,10 +91,7 @@ def run_case(name, out, duration=None):
         "timing": st["timing"], "station_status": st["status"],
         "serve_status": sv["status"],
         "error_wire_rad": _settled(st),
-        "error_single_process_rad": max(
-            w["max_abs_joint_error_rad"] for w in single.metrics["windows"]
-            if w["max_abs_joint_error_rad"] is not None)
-        if single.metrics["windows"] else None,
+        "error_single_process_rad": _settled(single.metrics),
         "serve_latency_us": sv["latency"], "round_trip_us": st["round_trip"],
         "tick_work_us": st["tick_work"], "samples": d["samples"],
         "missed": d["missed"],

@@ -65,6 +65,9 @@ class _DeltaToJointTorque(LeafSystem):
         self._x = self.DeclareVectorInputPort(name="x", size=2 * n)
         self.DeclareNumericParameter(BasicVector(friction.coeffs.ravel()))
         self._map = np.asarray(actuation_matrix).T @ T.T
+        # The common case skips the products (exact: an identity's are).
+        self._T_identity = np.array_equal(T, np.eye(n))
+        self._map_identity = np.array_equal(self._map, np.eye(n))
         self.DeclareVectorOutputPort(
             name="u", size=n, calc=self.CalcJointTorque
         )
@@ -74,12 +77,13 @@ class _DeltaToJointTorque(LeafSystem):
         tau = self._tau.Eval(context)
         if self._tau_d.HasValue(context):
             tau = tau - self._tau_d.Eval(context)
-        delta_dot = self._T @ self._x.Eval(context)[n:]
-        coeffs = context.get_numeric_parameter(0).CopyToVector().reshape(
-            -1, n)
+        v = self._x.Eval(context)[n:]
+        delta_dot = v if self._T_identity else self._T @ v
+        coeffs = context.get_numeric_parameter(0).value().reshape(-1, n)
         F = np.empty(n)
         friction_into(delta_dot, coeffs, self._eps, F)
-        output.SetFromVector(self._map @ (tau - F))
+        u = tau - F
+        output.SetFromVector(u if self._map_identity else self._map @ u)
 
 
 class _JointToDeltaState(LeafSystem):

@@ -37,7 +37,9 @@ def _run(process, config, args, name, t_stop, model):
     with StopSignals() as signals:
         try:
             process.run(log, stop=lambda: signals.received is not None)
-        except RuntimeError as e:  # Drake raised (an integrator failure).
+        except Exception as e:  # noqa: BLE001 (recorded, then reported)
+            # Drake raised (an integrator failure), or a bug: the log so
+            # far is still written, with the cause.
             process.status = "error"
             process.reason = f"{type(e).__name__}: {e}".splitlines()[0]
     finish = getattr(process, "finish_status", None)

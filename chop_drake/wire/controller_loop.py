@@ -155,11 +155,16 @@ class ControllerProcess:
         self.status, self.reason = "ok", ""
         self.t_last = None
         self._k = None
-        self._contexts = None
+        self._contexts = {}
 
     def _context_of(self, system):
-        return system.GetMyContextFromRoot(
-            self.loop.simulator.get_context())
+        """``system``'s context in the simulator's (which keeps its root
+        context for the whole run)."""
+        context = self._contexts.get(id(system))
+        if context is None:
+            context = self._contexts[id(system)] = system.GetMyContextFromRoot(
+                self.loop.simulator.get_context())
+        return context
 
     def wait_for_status(self, timeout, stop):
         """Handles LCM until a status arrives (True), ``timeout`` s pass
@@ -240,11 +245,8 @@ class ControllerProcess:
         return False
 
     def _log(self, log, latency):
-        if self._contexts is None:
-            self._contexts = {name: self._context_of(system)
-                              for name, (system, _) in self.loop.ports.items()}
-        x = {name: port.Eval(self._contexts[name])
-             for name, (_, port) in self.loop.ports.items()}
+        x = {name: port.Eval(self._context_of(system))
+             for name, (system, port) in self.loop.ports.items()}
         n = self.protocol.n
         log.append(t=self.t_last, delta=x["state"][:n], psi=x["state"][n:],
                    delta_ref=x["delta_ref"], tau_cmd=x["tau_cmd"],
