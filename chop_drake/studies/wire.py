@@ -42,6 +42,10 @@ CASES = {
     "scorbot_100hz_delay_unaware": (_SCORBOT, ("--timing", "realtime")),
     "scorbot_100hz_realtime": (_SCORBOT + _DELAYED, ()),
     "panda_1khz_realtime": (_PANDA + _DELAYED, ()),
+    # The station as fast as the commands come, waiting for each: the two
+    # processes never compute at once, so serve's latency is its own.
+    "panda_1khz_lockstep_unpaced": (_PANDA, ("--timing", "lockstep",
+                                             "--realtime-rate", "0")),
 }
 
 
@@ -92,7 +96,8 @@ def run_case(name, out, duration=None):
         "serve_status": sv["status"],
         "error_wire_rad": _settled(st),
         "error_single_process_rad": _settled(single.metrics),
-        "serve_latency_us": sv["latency"], "round_trip_us": st["round_trip"],
+        "serve_latency_us": sv["latency"], "serve_phases_us": sv["phases"],
+        "round_trip_us": st["round_trip"],
         "tick_work_us": st["tick_work"], "samples": d["samples"],
         "missed": d["missed"],
         "missed_fraction": d["missed"] / max(d["samples"], 1),
@@ -112,12 +117,16 @@ def table(rows):
     for r in rows:
         lat, rt, tw = (r["serve_latency_us"], r["round_trip_us"],
                        r["tick_work_us"])
+        # In lockstep a tick also waits for the command (and sleeps in the
+        # Simulator when paced): not the station's own work.
+        tick = ("–" if r["timing"] == "lockstep" else
+                f"{us(tw['median_us'])} / {us(tw['p99_us'])}")
         lines.append(
             f"| {r['case']} | {r['timing']} | {r['error_wire_rad']:.2e} | "
             f"{r['error_single_process_rad']:.2e} | "
             f"{us(lat['median_us'])} / {us(lat['p99_us'])} | "
             f"{us(rt['median_us'])} / {us(rt['p99_us'])} | "
-            f"{us(tw['median_us'])} / {us(tw['p99_us'])} | "
+            f"{tick} | "
             f"{r['missed']} of {r['samples']} "
             f"({100 * r['missed_fraction']:.2f} %) |")
     return "\n".join(lines)

@@ -37,6 +37,12 @@ from chop_drake.systems.reference import make_reference_source
 from chop_drake.wire.protocol import NEVER, message_utime
 from chop_drake.wire.records import latency_stats
 
+# Where a sample's time goes: the Simulator's advance to t_k (the status
+# into the diagram), the step and the command sent (the log's
+# ``phases_us`` columns), and the log and the sample's update stored
+# after it.
+PHASES = ("advance", "step_and_send", "update")
+
 
 @dataclasses.dataclass
 class ControllerLoop:
@@ -152,6 +158,7 @@ class ControllerProcess:
                            out_of_order=0, superseded=0, gaps=0,
                            skipped_samples=0, missed_deadlines=0)
         self.latencies = []
+        self.phases = {name: [] for name in PHASES}
         self.status, self.reason = "ok", ""
         self.t_last = None
         self._k = None
@@ -179,6 +186,7 @@ class ControllerProcess:
     def answer(self, log):
         """Answers the newest pending status; returns its time t_k."""
         (utime, arrival), count = self.arrivals.take()
+        start = time.perf_counter()
         c = self.counts
         c["received"] += count
         c["superseded"] += count - 1
@@ -202,21 +210,29 @@ class ControllerProcess:
                 c["gaps"] += 1
                 c["skipped_samples"] += k - self._k - 1
             sim.AdvanceTo(k * period)
+        advanced = time.perf_counter()
         if not self._finite(k * period):
             return None
         self.loop.publisher.ForcedPublish(
             self._context_of(self.loop.publisher))
-        latency = time.perf_counter() - arrival
+        sent = time.perf_counter()
+        latency = sent - arrival
         self.latencies.append(latency)
         c["answered"] += 1
         if latency > self.deadline:
             c["missed_deadlines"] += 1
         self._k = k
         self.t_last = k * period
-        self._log(log, latency)
+        # Logged before the update: after it, the block's outputs would be
+        # a step of the updated state.
+        self._log(log, latency, (advanced - start, sent - advanced))
         # The sample's update (stored from the same cached step), off the
         # status-to-command path.
         sim.AdvancePendingEvents()
+        phases = (advanced - start, sent - advanced,
+                  time.perf_counter() - sent)
+        for name, value in zip(PHASES, phases, strict=True):
+            self.phases[name].append(value)
         return self.t_last
 
     def _finite(self, t):
@@ -244,14 +260,15 @@ class ControllerProcess:
         self.status, self.reason = status, reason
         return False
 
-    def _log(self, log, latency):
+    def _log(self, log, latency, phases):
         x = {name: port.Eval(self._context_of(system))
              for name, (system, port) in self.loop.ports.items()}
         n = self.protocol.n
         log.append(t=self.t_last, delta=x["state"][:n], psi=x["state"][n:],
                    delta_ref=x["delta_ref"], tau_cmd=x["tau_cmd"],
                    tau=x["tau"], weights=x["weights"],
-                   latency_us=latency * 1e6)
+                   latency_us=latency * 1e6,
+                   phases_us=np.multiply(phases, 1e6))
 
     def run(self, log, stop=lambda: False):
         """Answers statuses into ``log`` (a SampleLog)."""
@@ -290,6 +307,8 @@ class ControllerProcess:
         """metrics.json's serve entries."""
         return {
             "latency": latency_stats(self.latencies),
+            "phases": {name: latency_stats(v)
+                       for name, v in self.phases.items()},
             "deadlines": {"samples": self.counts["answered"],
                           "missed": self.counts["missed_deadlines"],
                           "deadline_us": self.deadline * 1e6},
