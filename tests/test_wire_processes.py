@@ -23,9 +23,11 @@ import time
 
 import numpy as np
 import pytest
+from pydrake.lcm import DrakeLcm
 
 from chop_drake.configuration import load_config
 from chop_drake.simulation import simulate
+from chop_drake.wire.protocol import message_utime
 
 
 def _url():
@@ -47,6 +49,20 @@ def _finish(proc, timeout=120):
         proc.kill()
         out, err = proc.communicate()
     return proc.returncode, err
+
+
+def _station_reaches(url, t, timeout):
+    """Whether a status stamped t (s) or later appears on the bus within
+    ``timeout`` s of wall time."""
+    lcm, seen = DrakeLcm(url), []
+    lcm.Subscribe("IIWA_STATUS", lambda data: seen.append(
+        message_utime(data)))
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        lcm.HandleSubscriptions(50)
+        if seen and max(seen) >= t * 1e6:
+            return True
+    return False
 
 
 def _load(folder):
@@ -120,9 +136,9 @@ def test_station_brakes_when_the_controller_dies_and_resumes(tmp_path):
     station = _start("station", config, tmp_path / "station", url,
                      "--command-timeout", str(timeout))
     first = _start("serve", config, tmp_path / "first", url)
-    # The first controller starts (a few seconds), then answers for a
-    # few more.
-    time.sleep(7.0)
+    # The first controller starts, then answers until the station's
+    # statuses (watched here) reach t = 2 s.
+    assert _station_reaches(url, 2.0, timeout=90.0), "the station never ran"
     assert first.poll() is None and station.poll() is None
     first.send_signal(signal.SIGKILL)
     first.wait()

@@ -111,8 +111,9 @@ class ArmProtocol:
 
 
 def message_utime(data):
-    """The utime of an lcmt_iiwa_* or lcmt_panda_* message's bytes (its
-    first field: a big-endian int64 after the 8-byte fingerprint)."""
+    """The utime of an ``lcmt_iiwa_*`` or ``lcmt_panda_*`` message's
+    bytes (its first field: a big-endian int64 after the 8-byte
+    fingerprint)."""
     return struct.unpack_from(">q", data, 8)[0]
 
 
