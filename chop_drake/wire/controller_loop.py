@@ -277,6 +277,8 @@ class ControllerProcess:
             return self._end(stop, f"no status on {p.status_channel} at "
                              f"{o.url} within {o.wait:g} s")
         while True:
+            if stop():  # a signal, while the statuses keep coming
+                return self._end(stop, "")
             t = self.answer(log)
             if self.status != "ok":
                 return

@@ -97,7 +97,7 @@ class CommandGate:
         if current is not None:
             if self.braked:
                 self.braked = False
-                self.events.append({"t": t, "event": "resumed"})
+                self.events.append({"t": round(t, 9), "event": "resumed"})
             self.counts["applied"] += 1
             return current, "command"
         newest = self._newest
@@ -108,9 +108,9 @@ class CommandGate:
         if not self.braked:
             self.braked = True
             self.events.append({
-                "t": t, "event": "timeout",
+                "t": round(t, 9), "event": "timeout",
                 "last_command_t": None if newest is None
-                else newest[0] * self.period})
+                else round(newest[0] * self.period, 9)})
         self.counts["timeout_samples"] += 1
         return np.zeros_like(self.lower), "timeout"
 
