@@ -237,3 +237,13 @@ def test_station_refuses_bad_commands_holds_and_brakes():
     assert record["events"][0]["t"] == pytest.approx(0.24)
     assert record["events"][0]["last_command_t"] == pytest.approx(0.19)
     assert station.status == "ok"
+
+
+def test_serve_refuses_a_clock_beyond_the_run(scorbot_config):
+    process, driver = _serve(scorbot_config)
+    # A driver stamping wall-clock time (2026, in microseconds).
+    driver.status(178_000_000_000)
+    assert process.status == "bad_clock"
+    assert "beyond the run's duration 1 s" in process.reason
+    assert driver.commands == []
+

@@ -194,6 +194,15 @@ class ControllerProcess:
         period = self.protocol.period
         sim = self.loop.simulator
         if self._k is None:
+            if k * period >= self.config.duration:
+                # The driver's utime is serve's clock: a wall-clock stamp
+                # would start the reference past its end.
+                self._stop("bad_clock", (
+                    f"the first status is stamped t = {utime * 1e-6:.6g} s, "
+                    f"beyond the run's duration {self.config.duration:g} s: "
+                    f"serve takes the driver's utime (from its start) as "
+                    f"its clock; no command sent"))
+                return None
             sim.get_mutable_context().SetTime(k * period)
             sim.Initialize()
         elif k < self._k:
