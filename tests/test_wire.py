@@ -247,3 +247,23 @@ def test_serve_refuses_a_clock_beyond_the_run(scorbot_config):
     assert "beyond the run's duration 1 s" in process.reason
     assert driver.commands == []
 
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["station", "--command-timeout", "0.001"],
+     "--command-timeout 0.001 s is shorter than the status period 0.01 s"),
+    (["serve", "--wait", "-1"], "--wait must be a finite number > 0"),
+    (["serve", "--deadline", "nan"], "--deadline must be a finite number"),
+    (["serve", "--max-velocity", "0"], "--max-velocity must be a finite"),
+])
+def test_bad_options_exit_2_naming_the_option(tmp_path, capsys, argv,
+                                              message):
+    from chop_drake.cli import main
+
+    config = tmp_path / "c.yaml"
+    config.write_text(SCORBOT_ZOH)
+    code = main([argv[0], str(config), "--out", str(tmp_path / "out"),
+                 *argv[1:]])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing half-written

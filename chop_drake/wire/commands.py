@@ -2,6 +2,7 @@
 its run folder on every exit, return the CLI's exit code."""
 
 import gc
+import math
 import os
 import sys
 import time
@@ -73,8 +74,20 @@ def _summary(name, metrics):
                   f"{max(err):.3e} rad")
 
 
+def _check_args(args, names):
+    """Each of ``names`` (argparse dests) None or a finite number > 0;
+    else ConfigError naming the option (exit 2)."""
+    for name in names:
+        value = getattr(args, name, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            option = "--" + name.replace("_", "-")
+            raise ConfigError(f"{option} must be a finite number > 0, got "
+                              f"{value:g}")
+
+
 def serve_main(config, args):
     """``chop-drake serve``."""
+    _check_args(args, ("wait", "deadline", "max_velocity"))
     check_output_dir(args.out, args.force)
     protocol = protocol_for(config)
     process = ControllerProcess(config, protocol, ServeOptions(
@@ -89,6 +102,11 @@ def serve_main(config, args):
 
 def station_main(config, args):
     """``chop-drake station``."""
+    _check_args(args, ("wait", "deadline", "command_timeout"))
+    if args.command_timeout < protocol_for(config).period:
+        raise ConfigError(f"--command-timeout {args.command_timeout:g} s is "
+                          f"shorter than the status period "
+                          f"{protocol_for(config).period:g} s")
     check_output_dir(args.out, args.force)
     protocol = protocol_for(config)
     process = StationProcess(config, protocol, StationOptions(
