@@ -59,12 +59,13 @@ def _run(process, config, args, name, t_stop, model):
 
 
 def _summary(name, metrics):
+    label = "latency" if "latency" in metrics else "round trip"
     lat = metrics.get("latency") or metrics.get("round_trip")
     d = metrics["deadlines"]
     print(f"{name}: status {metrics['status']}, t_stop "
           f"{metrics['t_stop']:.3f} s, wall {metrics['wall_time_s']:.1f} s")
     if lat["samples"]:
-        print(f"  latency median {lat['median_us']:.0f} us, p99 "
+        print(f"  {label} median {lat['median_us']:.0f} us, p99 "
               f"{lat['p99_us']:.0f} us, max {lat['max_us']:.0f} us; missed "
               f"deadlines {d['missed']} of {d['samples']}")
     for w in metrics["windows"]:

@@ -153,7 +153,7 @@ class SampledStep:
         self.kernel = sk.sampled_step if self.fused else None
         self.constants = self._constants()
         self.recording = None
-        self._layouts = {}  # id(slices) -> (slices, _Gather)
+        self._layouts = {}  # id(slices) -> (slices, step_packing.Packing)
         thread = (law.c.learning_thread if learner_thread is None
                   else learner_thread)
         # The learner's thread (general sequencer only; None: none), which
