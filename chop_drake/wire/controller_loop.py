@@ -325,9 +325,5 @@ class ControllerProcess:
                           "deadline_us": self.deadline * 1e6},
             "statuses": dict(self.counts),
             "learner_thread": self._prefetch_counts(),
-            "protocol": {"kind": self.protocol.kind,
-                         "status_channel": self.protocol.status_channel,
-                         "command_channel": self.protocol.command_channel,
-                         "period_s": self.protocol.period,
-                         "url": self.options.url},
+            "protocol": self.protocol.as_dict(self.options.url),
         }

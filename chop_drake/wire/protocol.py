@@ -97,6 +97,12 @@ class ArmProtocol:
             return PandaStatusSender(self.n)
         return IiwaStatusSender(self.n)
 
+    def as_dict(self, url):
+        """metrics.json's ``protocol`` entry (on the bus ``url``)."""
+        return {"kind": self.kind, "status_channel": self.status_channel,
+                "command_channel": self.command_channel,
+                "period_s": self.period, "url": url}
+
     def decode_command(self, data):
         """(utime, torques) of a command's bytes; raises ValueError for a
         message that is not this arm's command."""
