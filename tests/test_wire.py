@@ -267,3 +267,22 @@ def test_bad_options_exit_2_naming_the_option(tmp_path, capsys, argv,
     assert code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_a_station_behind_its_own_clock_still_takes_what_has_come():
+    """A station whose own tick runs past the next one (its plant slower
+    than real time: here a rate of 1000) applies the commands that came
+    meanwhile, and counts its own lateness, not a missed command."""
+    from chop_drake.wire.station import SOURCES, StationOptions, StationProcess
+
+    config = load_config(data=SCORBOT_ZOH + "parameter_change: null\n")
+    config.duration = 0.2
+    station = StationProcess(config, protocol_for(config), StationOptions(
+        url="memq://", realtime_rate=1000.0, timing="realtime"))
+    _FakeController(station, lambda k: [0.1, 0.2, -0.1])
+    log = SampleLog()
+    station.run(log)
+    source = [SOURCES[int(s)] for s in log.arrays()["source"]]
+    assert source[0] == "start" and set(source[1:]) == {"command"}
+    assert station.record()["deadlines"]["missed"] == 0
+    assert station.late_statuses > 0

@@ -269,6 +269,13 @@ class StationProcess:
         # As fast as possible: until the command, or its deadline.
         tick = (self._wall0 + t_next / rate if rate > 0
                 else t_pub + self.deadline)
+        if time.perf_counter() >= tick:
+            # The station's own tick ran past it (the simulated arm is
+            # late, not the controller): what has come by now counts.
+            while self.lcm.HandleSubscriptions(0) > 0:
+                pass
+            self._collect(k, t_pub, time.perf_counter())
+            return
         while True:
             self._collect(k, t_pub, tick)
             left = tick - time.perf_counter()
@@ -344,9 +351,5 @@ class StationProcess:
             "late_statuses": self.late_statuses,
             "timing": self.options.timing,
             "tracking": self.tracking.as_dict(),
-            "protocol": {"kind": self.protocol.kind,
-                         "status_channel": self.protocol.status_channel,
-                         "command_channel": self.protocol.command_channel,
-                         "period_s": self.protocol.period,
-                         "url": self.options.url},
+            "protocol": self.protocol.as_dict(self.options.url),
         }
