@@ -226,7 +226,9 @@ def test_c_step_agrees_with_the_python_step_sample_by_sample(data,
     assert diff["tau_a"] <= 1.5e-3 * scale["tau_a"]
     assert diff["tau"] <= 1.5e-3 * scale["tau_a"]
     assert cmp["one_step_weight_update_max_rel"] <= 1e-4
-    assert scale["tau_a"] > 0.3 and scale["psi_star"] > 0.1  # it learns
+    # It learns, and the start drives tau^a well away from 0 (its velocity
+    # errors leave choc.friction_band, so that branch runs in C too).
+    assert scale["tau_a"] > 0.2 and scale["psi_star"] > 0.1
     log = (build_dir / next(p.name for p in build_dir.glob("host-*")
                             if (p / "libchopstep.so") == host.lib_path
                             .resolve()) / "compiler-output.txt")

@@ -296,6 +296,8 @@ def test_the_step_kernel_knows_every_option():
         "max_loop_rate", "loop_rate_modes",
         "d_gain", "cost_form", "recenter", "fpsi", "input_matrix",
         "psi_ref_dot", "psi_star_dot", "learning", "stack", "stack_size",
+        # In the law's cst, read by choc_kernels.tau_a in every path.
+        "friction_band",
         "stack_points", "record_period", "critic_pose",
         "extrapolation_amplitude", "gn_regularization",
         # In the kernel: the minimal states are the law's Zx, the sampled

@@ -183,7 +183,8 @@ def law_flops(law, q, v, qr, qdr, qddr, w, ps, learn=True):
     total += count_flops(
         k["tau_a"], cast(q), cast(v), cast(qr), cast(qdr), cast(qddr),
         out[o[1] + n:o[2]], out[o[4]:o[5]], cast(H), cast(h),
-        cast(np.zeros(n)), cst, flags, np.empty(n, dt),
+        cast(np.zeros(n)), cast(law.model.friction.coeffs),
+        dt.type(law.model.friction.epsilon), cst, flags, np.empty(n, dt),
     )
     return total
 

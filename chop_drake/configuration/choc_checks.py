@@ -86,6 +86,11 @@ def validate_choc(config, n):
     if not (math.isfinite(c.gn_regularization)
             and c.gn_regularization >= 0):
         _fail("choc.gn_regularization", c.gn_regularization, "must be >= 0")
+    if c.friction_band is not None and not (
+            isinstance(c.friction_band, (int, float))
+            and c.friction_band >= 0):
+        _fail("choc.friction_band", c.friction_band,
+              "must be >= 0 rad/s (.inf: the measured velocity)")
     if not (isinstance(c.sampled_damping, (int, float))
             and 0.0 < c.sampled_damping < 1.0):
         _fail("choc.sampled_damping", c.sampled_damping,

@@ -19,7 +19,8 @@ what ran:
 - ``disturbance.amplitude``: 2.5 % of the smaller bound magnitude per
   joint (0.02 N*m on the Scorbot);
 - ``robot.model``, ``plant.model``, ``plant.coulomb_epsilon``: the arm's;
-- ``adaptation.dead_zone``: 0 continuous, 0.03 in zoh.
+- ``adaptation.dead_zone``: 0 continuous, 0.02 in zoh;
+- ``choc.friction_band``: inf continuous, 0.05 rad/s in zoh.
 """
 
 import copy
@@ -84,7 +85,8 @@ def complete(config):
     if c.plant.coulomb_epsilon is None:
         c.plant.coulomb_epsilon = float(spec.friction.coulomb_epsilon)
     c.choc = complete_options(c.choc, n, c.chi1, c.chi2,
-                              scorbot=is_scorbot(robot))
+                              scorbot=is_scorbot(robot),
+                              sampled=c.variant == "zoh")
     chi1, chi2 = np.asarray(c.chi1, float), np.asarray(c.chi2, float)
     d = c.disturbance
     if d.amplitude is None:

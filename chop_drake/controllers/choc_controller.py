@@ -36,6 +36,7 @@ from chop_drake.controllers.choc.loop_rate import fixed_input_weights
 from chop_drake.controllers.choc.sizing import complete_options
 from chop_drake.controllers.limits.saturation import (
     add_choc_torque_path,
+    step_band,
     tau_a_band,
 )
 from chop_drake.controllers.plant_model import (
@@ -140,7 +141,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         hw = HardwareConfig() if hardware is None else hardware
         opts = complete_options(ChocConfig() if options is None else options,
                                 n, lower, upper,
-                                scorbot=isinstance(model, ScorbotModel))
+                                scorbot=isinstance(model, ScorbotModel),
+                                sampled=bool(period))
         q0 = np.asarray(_default_pose(model) if design_pose is None
                         else design_pose, dtype=float)
         qc = q0 if critic_pose is None else np.asarray(critic_pose, float)
@@ -148,6 +150,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         limits = (lo, hi, lower, upper)
         law = _law(model, opts, q0, qc, period, hw, limits, sampled_design,
                    design_poses)
+        lo, hi = step_band(lo, hi, lower, upper, law)
+        limits = (lo, hi, lower, upper)
         self.model, self.law, self.options = model, law, law.c
         self.sample_period = period
         builder = DiagramBuilder()

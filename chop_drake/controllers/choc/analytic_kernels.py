@@ -35,5 +35,7 @@ def tau_a_analytic(q, v, qr, qdr, qddr, tau_star, psd, fex, p, eps, cst,
     at parameters p (Coulomb smoothing eps)."""
     H = np.empty((3, 3), dtype=out.dtype)
     h = np.empty(3, dtype=out.dtype)
-    dynamics_into(q, v, p, friction_coeffs(p), eps, H, h)
-    tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, cst, flags, out)
+    fcoef = friction_coeffs(p)
+    dynamics_into(q, v, p, fcoef, eps, H, h)
+    tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, fcoef, eps, cst,
+          flags, out)

@@ -12,6 +12,7 @@ Two presets (:func:`preset`):
 """
 
 import dataclasses
+import math
 import typing
 
 PRESETS = ("default", "paper")
@@ -125,6 +126,18 @@ class ChocConfig:
     # better (continuous 3.3e-4 against 5.6e-4 rad, zoh 7.4e-4 against
     # 8.8e-4).
     psi_star_dot: bool = False
+    # The velocity at which tau^a compensates the nominal friction
+    # (docs/readings.md#friction-band): within friction_band (rad/s) of the
+    # velocity eq 7 asks for (delta_ref_dot - K2 e_delta), the measured
+    # one; beyond it, the band's edge.
+    # .inf: the measured velocity, as eq 10 prints. A model whose friction
+    # exceeds the arm's (a lighter load: the friction scales with it)
+    # otherwise feeds the excess back as negative damping, which the
+    # sampled loop's bounded tau* cannot hold (the Scorbot's wrist ran away
+    # at 5 rad/s after the load fell to x0.25 at zoh). null: 0.05 in the
+    # sampled (zoh) CHOC, .inf continuous (the H-infinity results'
+    # feedforward).
+    friction_band: typing.Optional[float] = None
     # Learning law: "paper" (eq 39, normalized gradient with the
     # concurrent-learning stack) | "gauss_newton" (eq 39's residual,
     # minimised by a Gauss-Newton step over extrapolation states) | "off".
@@ -230,6 +243,7 @@ def preset(name):
             learning="paper",
             stack_points="frozen",
             sampled_design="hold",
+            friction_band=math.inf,
         )
     raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
 

@@ -60,6 +60,7 @@ from chop_drake.controllers.choc.layout import (  # noqa: F401 (the layout)
     S_ALPHA,
     S_CUT,
     S_DD,
+    S_FBAND,
     S_REG,
     S_RHO,
     S_SIZE,
@@ -80,6 +81,7 @@ from chop_drake.controllers.choc.value import (  # noqa: F401 (re-exported)
     residual_at,
 )
 from chop_drake.jit import njit
+from chop_drake.systems.arms.base import friction_into
 
 _NEWTON_ITERATIONS = 12
 _NEWTON_TOL = 1e-13
@@ -254,17 +256,50 @@ def evaluate(q, v, qr, qdr, w, ps0, has_ps, learn, H, Gc, fex, cst, flags,
 
 
 @njit
-def tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, cst, flags, out):
+def friction_band(q, qr, v, qdr, fcoef, feps, cst, band, dh):
+    """dh = F(v_b) - F(v): what compensating the nominal friction F
+    (coefficients ``fcoef``, Coulomb smoothing ``feps``) at v_b = v_d +
+    clip(v - v_d, -band, band) adds to compensating it at the measured v,
+    where v_d = qdr - K2 (q - qr) is the velocity eq 7's virtual control
+    asks for (without psi*; docs/readings.md#friction-band). Zero within
+    the band; beyond it a model whose friction exceeds the arm's pushes no
+    harder as the joint runs away from v_d, while a joint catching up with
+    its reference keeps the friction of that motion compensated. band < 0
+    (choc.friction_band .inf): zero (F(v), the paper's feedforward)."""
+    n = v.shape[0]
+    for i in range(n):
+        dh[i] = 0.0
+    if band < 0.0:
+        return
+    vb = np.empty(n, dtype=dh.dtype)
+    for i in range(n):
+        vd = qdr[i] - cst[C_K2 * n + i] * (q[i] - qr[i])
+        vb[i] = vd + min(max(v[i] - vd, -band), band)
+    fv = np.empty(n, dtype=dh.dtype)
+    friction_into(v, fcoef, feps, fv)
+    friction_into(vb, fcoef, feps, dh)
+    for i in range(n):
+        dh[i] -= fv[i]
+
+
+@njit
+def tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, fcoef, feps, cst,
+          flags, out):
     """tau^a of eq 10 (before the Remark 3 band) into ``out`` (n), with the
-    nominal H(q) and h = C v + G + F:
+    nominal H(q) and h = C v + G + F (friction coefficients ``fcoef``,
+    smoothing ``feps``):
 
     tau^a = H (psi_ref_dot + F_bar_psi - e_delta) + h, with F_bar_psi =
-    -K3 e_delta - K4 e_delta_dot + fex and psi_ref_dot formed as
+    -K3 e_delta - K4 e_delta_dot + fex, psi_ref_dot formed as
     ``psi_ref_dot`` says (docs/readings.md#psi-ref-dot): nominal | exact
-    (adds K1 tau*) |
-    ddot_ref (delta_ref_ddot)."""
+    (adds K1 tau*) | ddot_ref (delta_ref_ddot), and the friction of h
+    taken within ``friction_band`` of eq 7's velocity
+    (:func:`friction_band`)."""
     n = q.shape[0]
     mode = flags[F_MODE]
+    dh = np.empty(n, dtype=out.dtype)
+    friction_band(q, qr, v, qdr, fcoef, feps, cst, cst[C_UNITS * n + S_FBAND],
+                  dh)
     acc = np.empty(n, dtype=out.dtype)
     for i in range(n):
         e = q[i] - qr[i]
@@ -276,7 +311,7 @@ def tau_a(q, v, qr, qdr, qddr, tau_star, psd, H, h, fex, cst, flags, out):
             acc[i] = (qddr[i] - cst[C_K2 * n + i] * ed + psd[i]
                       + (1.0 + cst[C_K1 * n + i]) * (fbar - e))
     for i in range(n):
-        s = h[i]
+        s = h[i] + dh[i]
         for j in range(n):
             s += H[i, j] * acc[j]
         if mode == 1:

@@ -216,6 +216,8 @@ class ChocLaw:
         cst[s + kn.S_REG] = c.gn_regularization
         single = self.dtype == np.float32
         cst[s + kn.S_CUT] = 1e-2 if single else 2e-3
+        band = c.friction_band
+        cst[s + kn.S_FBAND] = -1.0 if band is None or np.isinf(band) else band
         flags = np.zeros(kn.F_SIZE, dtype=np.int64)
         flags[kn.F_COUPLED] = coupled
         flags[kn.F_FPSI] = _FPSI[c.fpsi]
@@ -385,9 +387,10 @@ class ChocLaw:
             )
             return out
         H, h = self.model.dynamics(q, v) if dynamics is None else dynamics
+        friction = self.model.friction
         kn.tau_a(*_as_all((q, v, qr, qdr, qddr, tau_star, psi_star_dot, H, h,
-                           fex), dt),
-                self.cst, self.flags, out)
+                           fex, friction.coeffs), dt),
+                dt.type(friction.epsilon), self.cst, self.flags, out)
         return out
 
     def psi_ref(self, qdr, Z, psi_star):

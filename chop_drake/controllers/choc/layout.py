@@ -18,7 +18,8 @@ C_HC = 24  # the series coefficients c2..c5 of h (4 blocks of nz)
 C_UNITS = 32
 # -- cst: scalars after the blocks ---------------------------------------
 S_RHO, S_DD, S_ALPHA, S_REG, S_CUT = 0, 1, 2, 3, 4
-S_SIZE = 5
+S_FBAND = 5  # friction_band (rad/s; -1 for .inf: the measured velocity)
+S_SIZE = 6
 
 # -- flags ---------------------------------------------------------------
 F_COUPLED = 0  # input_matrix: coupled 1 | paper 0

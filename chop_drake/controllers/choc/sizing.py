@@ -10,7 +10,9 @@ block and a YAML file that names only the robot run the same law.
 - ``psi_nu1``, ``psi_nu2`` (the bounds of psi*, rad/s): nu on the Scorbot
   (the paper's one nu for both), the paper's -0.1, 0.15 rad/s elsewhere;
 - one-number gains (K1..K4, nu) widened to n entries, theta and R to 2n;
-- ``stack_size``: nw = n (2n + 1), the rank condition of eq 39.
+- ``stack_size``: nw = n (2n + 1), the rank condition of eq 39;
+- ``friction_band``: SAMPLED_FRICTION_BAND (0.05 rad/s) for a sampled
+  CHOC, inf (the measured velocity, eq 10 as printed) continuous.
 
 R and rho stay null: :class:`~chop_drake.controllers.choc.law.ChocLaw`
 resolves them (Bryson's rule on the bounds of mu; 2 gamma* at the design
@@ -25,6 +27,10 @@ from chop_drake.controllers.choc.basis import num_weights
 
 SCORBOT_NU = (-0.1, 0.15)
 NU_FRACTION = 0.4
+# choc.friction_band's default in a sampled CHOC (rad/s): tau^a compensates
+# the nominal friction at the measured velocity while it is within this of
+# the reference's (docs/readings.md#friction-band).
+SAMPLED_FRICTION_BAND = 0.05
 
 
 def widen(values, n):
@@ -34,11 +40,12 @@ def widen(values, n):
     return None if values is None else [float(x) for x in values]
 
 
-def complete_options(options, n, chi1, chi2, scorbot=False):
+def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False):
     """A copy of ``options`` (a ChocConfig) with every arm-dependent null
     filled for n joints and the bounds chi1 < 0 < chi2 (n each); a field
     already set is kept, right or wrong: the law and the validation judge
-    it. ``scorbot``: the paper's nu for the Scorbot-ER."""
+    it. ``scorbot``: the paper's nu for the Scorbot-ER; ``sampled``: the
+    CHOC runs at a sample period (zoh)."""
     c = copy.deepcopy(options)
     # No broadcast: bounds of the wrong length give nu of that length,
     # which the validation then reports by the user's field (chi1, chi2).
@@ -63,7 +70,10 @@ def complete_options(options, n, chi1, chi2, scorbot=False):
     c.theta = widen(c.theta, 2 * n)
     if c.stack_size is None:
         c.stack_size = num_weights(n)
+    if c.friction_band is None:
+        c.friction_band = SAMPLED_FRICTION_BAND if sampled else float("inf")
     return c
 
 
-__all__ = ["NU_FRACTION", "SCORBOT_NU", "complete_options", "widen"]
+__all__ = ["NU_FRACTION", "SAMPLED_FRICTION_BAND", "SCORBOT_NU",
+           "complete_options", "widen"]

@@ -29,6 +29,39 @@ def tau_a_band(chi1, chi2, nu1, nu2, band=BAND_EXACT):
     raise ValueError(f"tau_a band must be one of {BANDS}, got {band!r}")
 
 
+def band_within(lo, hi, chi1, chi2, star_lo, star_hi):
+    """The tau_a band (lo, hi) moved inward (to chi - star, then a float64
+    ulp at a time) until lo + star_lo >= chi1 and hi + star_hi <= chi2
+    hold as computed: tau*'s
+    extremes star_lo, star_hi as a float32 step computes them lie just
+    outside [nu1, nu2] (float32(-0.1) < -0.1), and the exact band alone
+    then lets the command leave [chi1, chi2] by an ulp of float32."""
+    star_lo, star_hi = (np.asarray(x, dtype=float) for x in (star_lo, star_hi))
+    chi1, chi2 = np.asarray(chi1, float), np.asarray(chi2, float)
+    lo = np.maximum(np.asarray(lo, dtype=float), chi1 - star_lo)
+    hi = np.minimum(np.asarray(hi, dtype=float), chi2 - star_hi)
+    for _ in range(64):
+        low, high = lo + star_lo < chi1, hi + star_hi > chi2
+        if not (low.any() or high.any()):
+            return lo, hi
+        lo = np.where(low, np.nextafter(lo, np.inf), lo)
+        hi = np.where(high, np.nextafter(hi, -np.inf), hi)
+    raise ValueError("band_within: the band did not close in 64 ulps")
+
+
+def step_band(lo, hi, chi1, chi2, law):
+    """The tau_a band of a step in ``law``'s precision: (lo, hi) for a
+    float64 law; for a float32 one, :func:`band_within` of tau*'s extremes
+    varrho -+ varsigma as float32 rounds them."""
+    if law.dtype != np.float32:
+        return lo, hi
+    n, f32 = law.n, np.float32
+    vs, vr = (np.asarray(x[n:], f32).astype(float) for x in (law.vs, law.vr))
+    return band_within(lo, hi, chi1, chi2,
+                       np.asarray(vr - vs, f32).astype(float),
+                       np.asarray(vr + vs, f32).astype(float))
+
+
 def make_physical_saturation(builder, lower, upper):
     """Adds the actuator clip of eq 4: each tau_i to [chi1_i, chi2_i]."""
     sat = builder.AddSystem(Saturation(np.asarray(lower, dtype=float),

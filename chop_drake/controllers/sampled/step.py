@@ -18,7 +18,11 @@ import numpy as np
 
 from chop_drake.controllers.choc.config import learner_period
 from chop_drake.controllers.choc.prefetch import LearnerPrefetch, applies
-from chop_drake.controllers.limits.saturation import inward, tau_a_band
+from chop_drake.controllers.limits.saturation import (
+    inward,
+    step_band,
+    tau_a_band,
+)
 from chop_drake.controllers.sampled import step_kernel as sk
 from chop_drake.controllers.sampled.implementations import IMPLEMENTATIONS
 from chop_drake.controllers.sampled.step_chain import (
@@ -221,7 +225,8 @@ class SampledStep:
         chi1, chi2 = (np.broadcast_to(np.asarray(x, float), n)
                       for x in (chi1, chi2))
         nu = [np.broadcast_to(np.asarray(x, float), n) for x in (c.nu1, c.nu2)]
-        lo, hi = tau_a_band(chi1, chi2, nu[0], nu[1], c.tau_a_band)
+        lo, hi = step_band(*tau_a_band(chi1, chi2, nu[0], nu[1], c.tau_a_band),
+                           chi1, chi2, law)
         return lo, hi, chi1, chi2
 
     def layout(self):

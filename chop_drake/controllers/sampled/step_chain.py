@@ -126,7 +126,7 @@ def chain_step(state, inp, out, tables, fcoef, feps, cst, flags, Gc, Zx,
         law[o_b + 1] = ahead[nw]
     ta = np.empty(n)
     tau_a(q, v, qr, qdr, qddr, law[o_mu + n:o_mu + 2 * n],
-          law[o_psd:o_psd + n], H, h, fex, cst, flags, ta)
+          law[o_psd:o_psd + n], H, h, fex, fcoef, feps, cst, flags, ta)
     advance_state(state, out, law, ta, learn, hw, hflags, n, nw)
     drive(out, hw, hflags, n)
     return learn

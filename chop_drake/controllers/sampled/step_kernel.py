@@ -206,6 +206,6 @@ def sampled_step(state, inp, out, p, fcoef, feps, cst, flags, Gc, Zx, AZx,
              stack_psi, stack_kappa, law)
     ta = np.empty(n, dtype=dt)
     tau_a(q, v, qr, qdr, qddr, law[o_mu + n:o_mu + 2 * n],
-          law[o_psd:o_psd + n], H, h, fex, cst, flags, ta)
+          law[o_psd:o_psd + n], H, h, fex, fcoef, feps, cst, flags, ta)
     advance_state(state, out, law, ta, learn, hw, hflags, n, nw)
     drive(out, hw, hflags, n)

@@ -1,0 +1,132 @@
+"""``choc.friction_band``: tau^a compensates the nominal friction at the
+measured velocity only within a band around the velocity eq 7 asks for,
+v_d = delta_ref_dot - K2 e_delta. The kernel
+against a hand computation of the friction, the defaults per variant,
+then the closed loop it was made for: the Scorbot at zoh whose load (and
+with it its friction) falls to a quarter, where the measured-velocity
+compensation feeds the model's excess friction back as negative damping
+and the wrist runs away."""
+
+import math
+
+import numpy as np
+import pytest
+
+import chop_drake
+from chop_drake.configuration import load_config
+from chop_drake.controllers.choc import kernels as kn
+from chop_drake.controllers.choc.config import ChocConfig, preset
+from chop_drake.simulation import simulate
+from chop_drake.systems.arms.registry import make_model
+
+# Rows b (viscous), a (Coulomb), c (its square term) for two joints.
+COEFFS = np.array([[0.52, 0.3], [0.019, 0.05], [0.004, 0.0]])
+EPS = 0.02
+
+
+def _friction(v):
+    """F(v) = b v + a s + c s^2, s = tanh(v / eps), by hand."""
+    s = np.tanh(np.asarray(v) / EPS)
+    return COEFFS[0] * v + COEFFS[1] * s + COEFFS[2] * s * s
+
+
+K2 = 10.0
+
+
+def _band(v, qdr, band, e=(0.0, 0.0)):
+    """The kernel's dh at q - qr = e (its cst holds only K2 here)."""
+    n = 2
+    cst = np.zeros(kn.cst_size(n))
+    cst[kn.C_K2 * n:(kn.C_K2 + 1) * n] = K2
+    dh = np.full(n, np.nan)
+    qr = np.array([0.2, -0.4])
+    kn.friction_band(qr + np.asarray(e, float), qr, np.asarray(v, float),
+                     np.asarray(qdr, float), COEFFS, EPS, cst, band, dh)
+    return dh
+
+
+def test_inside_the_band_the_measured_velocity_is_kept():
+    qdr = np.array([0.3, -0.1])
+    assert np.array_equal(_band(qdr + [0.049, -0.03], qdr, 0.05),
+                          np.zeros(2))
+
+
+def test_beyond_the_band_the_friction_is_taken_at_its_edge():
+    qdr = np.array([0.3, -0.1])
+    v = qdr + np.array([5.0, -0.2])     # the joint running away
+    edge = qdr + np.array([0.05, -0.05])
+    np.testing.assert_allclose(_band(v, qdr, 0.05),
+                               _friction(edge) - _friction(v), rtol=1e-12)
+    # Band 0: eq 7's velocity itself (here the reference's: e = 0).
+    np.testing.assert_allclose(_band(v, qdr, 0.0),
+                               _friction(qdr) - _friction(v), rtol=1e-12)
+
+
+def test_the_band_is_centred_on_eq_7s_velocity():
+    """0.1 rad behind its reference, eq 7 asks for qdr + K2 0.1: a joint
+    catching up at that speed keeps its friction compensated, one moving
+    at the reference's own speed is banded at v_d - band."""
+    qdr, e = np.array([0.3, -0.1]), np.array([-0.1, 0.05])
+    vd = qdr - K2 * e
+    assert np.array_equal(_band(vd + 0.01, qdr, 0.05, e), np.zeros(2))
+    np.testing.assert_allclose(
+        _band(qdr, qdr, 0.05, e),
+        _friction(vd - 0.05 * np.sign(vd - qdr)) - _friction(qdr),
+        rtol=1e-12)
+
+
+def test_a_negative_band_is_the_measured_velocity():
+    # The law packs choc.friction_band .inf as -1.
+    assert np.array_equal(_band([5.0, 1.0], [0.0, 0.0], -1.0), np.zeros(2))
+
+
+def test_defaults_per_variant_and_preset():
+    assert load_config(data="variant: zoh\n").choc.friction_band == 0.05
+    assert math.isinf(load_config(data="").choc.friction_band)
+    assert math.isinf(preset("paper").friction_band)
+    model = make_model(load_config(data="").robot)
+    bounds = {"torque_lower": [-0.8] * 3, "torque_upper": [0.9] * 3}
+    sampled = chop_drake.ChocController(model, sample_period=0.01, **bounds)
+    continuous = chop_drake.ChocController(model, **bounds)
+    assert sampled.law.c.friction_band == 0.05
+    assert math.isinf(continuous.law.c.friction_band)
+    # An explicit value is kept.
+    kept = chop_drake.ChocController(
+        model, options=ChocConfig(friction_band=0.2), sample_period=0.01,
+        **bounds)
+    assert kept.law.c.friction_band == 0.2
+
+
+@pytest.mark.parametrize("text", ["-0.1", ".nan"])
+def test_a_bad_band_names_the_field(text):
+    with pytest.raises(Exception, match=r"choc\.friction_band"):
+        load_config(data=f"choc: {{friction_band: {text}}}\n")
+
+
+def _quarter_load(band):
+    extra = "" if band is None else f"choc: {{friction_band: {band}}}\n"
+    return simulate(load_config(data=(
+        "variant: zoh\nduration: 13.5\n"
+        "parameter_change: {time: 12.0, factor: 0.25}\n" + extra)))
+
+
+def _error_after(result, t0):
+    log = result.log
+    e = np.abs(log["delta"] - log["delta_ref"])
+    return e[log["t"] >= t0].max(axis=0)
+
+
+def test_the_quarter_load_runs_away_with_the_measured_velocity():
+    result = _quarter_load(".inf")
+    assert result.status == "lost_tracking"
+    lost = result.metrics["tracking"]["lost"]
+    assert 12.0 < lost["time_s"] < 12.5
+
+
+def test_the_default_band_holds_the_quarter_load():
+    result = _quarter_load(None)
+    assert result.status == "ok"
+    assert _error_after(result, 12.0).max() < 2e-2
+    # The command before the clip stays inside the bounds.
+    assert result.log["tau_cmd"].min() >= -0.8
+    assert result.log["tau_cmd"].max() <= 0.9
