@@ -58,9 +58,11 @@ def _flat(value, path=()):
 
 # The Scorbot's defaults that follow another field, as documented
 # (schema.py DEFAULT_ACCURACY, configuration/defaults.py): the integrator
-# accuracy and adaptation.dead_zone follow the variant.
+# accuracy, adaptation.dead_zone and choc.friction_band follow the variant
+# (friction_band: .inf in the paper preset).
 ACCURACY = {"continuous": 1e-4, "zoh": 1e-3}
-DEAD_ZONE = {"continuous": 0.0, "zoh": 0.03}
+DEAD_ZONE = {"continuous": 0.0, "zoh": 0.02}
+FRICTION_BAND = {"continuous": math.inf, "zoh": 0.05}
 
 
 def _documented_default(path, config, empty):
@@ -71,6 +73,9 @@ def _documented_default(path, config, empty):
         return ACCURACY[config.variant]
     if path == ("adaptation", "dead_zone"):
         return DEAD_ZONE[config.variant]
+    if path == ("choc", "friction_band"):
+        return (math.inf if config.choc.preset == "paper"
+                else FRICTION_BAND[config.variant])
     if path == ("disturbance", "amplitude"):
         # 2.5 % of the smaller bound magnitude, per joint.
         return [0.025 * min(-a, b) for a, b in zip(config.chi1, config.chi2,

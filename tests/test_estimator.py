@@ -201,3 +201,21 @@ def test_dead_zone_holds_the_estimate_below_its_residual(dead_zone, moves):
     theta = block.GetOutputPort("theta_hat").Eval(ctx)
     change = np.abs(theta / block.nominal - 1.0).max()
     assert (change > 1e-3) == moves, change
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dead_zone, settles", [(None, True), (0.03, False)])
+def test_adaptive_zoh_re_settles_within_10_s_on_the_paper_scenario(
+        dead_zone, settles):
+    """The paper scenario at zoh with the estimator: the critic's weights
+    re-settle within 10 s of the 60 s change with the default zoh dead
+    zone (0.02), and do not with the former 0.03 (10.2 s), which slowed
+    theta_hat; the 70-120 s error keeps the claim either way."""
+    extra = "" if dead_zone is None else f", dead_zone: {dead_zone}"
+    result = simulate(load_config(data=(
+        f"variant: zoh\nadaptation: {{kind: concurrent_learning{extra}}}\n")))
+    m = result.metrics
+    assert result.status == "ok"
+    assert (m["weights_resettle_time_s"] <= 10.0) is settles, (
+        m["weights_resettle_time_s"])
+    assert max(m["windows"][2]["max_abs_joint_error_rad"]) <= 1.2e-3

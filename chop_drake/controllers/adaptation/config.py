@@ -5,7 +5,7 @@ import dataclasses
 import typing
 
 # adaptation.dead_zone's default in the zoh variant (see AdaptationConfig).
-ZOH_DEAD_ZONE = 0.03
+ZOH_DEAD_ZONE = 0.02
 
 
 @dataclasses.dataclass
@@ -43,7 +43,9 @@ class AdaptationConfig:
     # Dead zone: theta_hat holds while the stack's rms residual is below
     # this fraction of its rms torque (the equation's own error floor; a
     # smaller residual says nothing about the parameters). null: 0 in the
-    # continuous variant, 0.03 in zoh (the per-sample equation's
+    # continuous variant, 0.02 in zoh (the per-sample equation's
     # trapezoid leaves 1.3 % on the paper's circle with exact parameters,
-    # which moved theta_hat by +-10 %).
+    # which moved theta_hat by +-10 % without a dead zone; 0.03 held
+    # theta_hat as well but left the critic 10.2 s to re-settle after the
+    # paper's change, 0.02 2.6 s).
     dead_zone: typing.Optional[float] = None
