@@ -130,3 +130,26 @@ def test_the_default_band_holds_the_quarter_load():
     # The command before the clip stays inside the bounds.
     assert result.log["tau_cmd"].min() >= -0.8
     assert result.log["tau_cmd"].max() <= 0.9
+
+
+def test_a_float32_step_keeps_its_command_inside_the_bounds():
+    """float32(-0.1) < -0.1: the exact band [chi1 - nu1, chi2 - nu2] is
+    moved inward just enough that the band's edge plus tau*'s float32
+    extreme stays inside [chi1, chi2]; the printed band is kept."""
+    from chop_drake.controllers.limits.saturation import step_band
+
+    model = make_model(load_config(data="").robot)
+    bounds = {"torque_lower": [-0.8] * 3, "torque_upper": [0.9] * 3}
+    hw = load_config(data="variant: zoh\nhardware: {float32: true}\n")
+    block = chop_drake.ChocController(model, sample_period=0.01,
+                                      hardware=hw.hardware, **bounds)
+    law = block.law
+    assert law.dtype == np.float32
+    lo, hi = step_band(np.full(3, -0.7), np.full(3, 0.75), np.full(3, -0.8),
+                       np.full(3, 0.9), law)
+    star_lo = float(np.float32(-0.1))
+    star_hi = float(np.float32(np.float32(0.025) + np.float32(0.125)))
+    assert np.all(lo > -0.7) and np.all(lo + star_lo >= -0.8)
+    assert np.all(hi + star_hi <= 0.9) and np.all(hi - 0.75 < 1e-7)
+    law.c.tau_a_band = "paper"
+    assert step_band(-0.72, 0.79, -0.8, 0.9, law) == (-0.72, 0.79)

@@ -51,9 +51,11 @@ def band_within(lo, hi, chi1, chi2, star_lo, star_hi):
 
 def step_band(lo, hi, chi1, chi2, law):
     """The tau_a band of a step in ``law``'s precision: (lo, hi) for a
-    float64 law; for a float32 one, :func:`band_within` of tau*'s extremes
-    varrho -+ varsigma as float32 rounds them."""
-    if law.dtype != np.float32:
+    float64 law or the printed band (``tau_a_band: paper``, which the
+    clip completes by design); for a float32 law with the exact band,
+    :func:`band_within` of tau*'s extremes varrho -+ varsigma as float32
+    rounds them."""
+    if law.dtype != np.float32 or law.c.tau_a_band != BAND_EXACT:
         return lo, hi
     n, f32 = law.n, np.float32
     vs, vr = (np.asarray(x[n:], f32).astype(float) for x in (law.vs, law.vr))
