@@ -158,12 +158,40 @@ def test_a_chain_without_gravity_keeps_the_plants_calls():
     np.testing.assert_array_equal(model.bias(q, np.zeros(model.n)), h)
 
 
-def test_moved_parameters_keep_the_plants_calls():
-    model = make_model(load_config(data="robot: {name: planar2}").robot)
+def test_moved_parameters_keep_the_chain():
+    """The adaptive CHOC's moved lumped parameters (a scale per body and
+    rotor, friction) stay on the chain kernels, equal to the plant's calls
+    with those parameters written into its context; the regressor's
+    columns equal the plant route's; the initial H is kept."""
+    model = _model(_user_plant(_random_chain_urdf(5)))
+    lumped = model.lumped
+    assert lumped.chain is not None and lumped.rotors
+    q, v = RNG.uniform(-1, 1, model.n), RNG.uniform(-1, 1, model.n)
+    H0 = model.mass_matrix(q)
+    theta = model.parameters * RNG.uniform(0.5, 2.0, lumped.size)
+    model.set_parameters(theta)
     assert model.chain_reason is None
-    theta = model.parameters
-    model.set_parameters(theta * 1.1)
-    assert model.chain_reason is not None
-    q, v = RNG.uniform(-1, 1, 2), RNG.uniform(-1, 1, 2)
-    H, _ = _plant_terms(model, q, v)
-    np.testing.assert_array_equal(model.mass_matrix(q), H)
+    context = model.plant.CreateDefaultContext()
+    lumped.apply(theta, context)
+    model.plant.SetPositions(context, q)
+    model.plant.SetVelocities(context, v)
+    H = model.plant.CalcMassMatrix(context)
+    h = (model.plant.CalcBiasTerm(context)
+         - model.plant.CalcGravityGeneralizedForces(context))
+    Hc, hc = model.dynamics(q, v)
+    np.testing.assert_allclose(Hc, H, rtol=0, atol=1e-13 * np.abs(H).max())
+    np.testing.assert_allclose(hc - model.friction(v), h, rtol=0,
+                               atol=1e-13 * np.abs(h).max())
+    np.testing.assert_allclose(model.initial_mass_matrix(q), H0, rtol=0,
+                               atol=1e-15 * np.abs(H0).max())
+    Yp, Yr = model.regressor(q, v)
+    lumped.chain = None  # the plant route: a context per body
+    Yp_plant, Yr_plant = model.regressor(q, v)
+    np.testing.assert_allclose(Yp, Yp_plant, rtol=0,
+                               atol=1e-13 * np.abs(Yp_plant).max())
+    # H_dot v by central differences at eps = 1e-6 in both.
+    np.testing.assert_allclose(Yr, Yr_plant, rtol=0,
+                               atol=1e-8 * np.abs(Yr_plant).max())
+    # A copy without the chain calls the plant, with theta written.
+    np.testing.assert_allclose(model.without_chain().mass_matrix(q), H,
+                               rtol=0, atol=1e-13 * np.abs(H).max())

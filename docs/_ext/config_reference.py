@@ -26,8 +26,6 @@ import types
 import typing
 from pathlib import Path
 
-import yaml
-
 GENERATED = "configuration_fields.md"
 
 
@@ -179,7 +177,9 @@ def _instance(root, path, cls):
 def reference_markdown(root_cls=None):
     """The reference as MyST Markdown: one section per block."""
     if root_cls is None:
-        from chop_drake.configuration import Config as root_cls
+        from chop_drake.configuration import Config
+
+        root_cls = Config
     root = root_cls()
     parts = []
     for path, cls in walk(root_cls):

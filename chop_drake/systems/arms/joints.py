@@ -137,3 +137,14 @@ def joint_damping(joints):
 
 __all__ = ["ArmLoadError", "actuated_joints", "add_arm", "arm_joints",
            "joint_damping", "make_parser"]
+
+
+def joint_vector(value, n, what):
+    """``value`` (one number or n) as n floats, or an ArmLoadError naming
+    ``what``."""
+    x = np.asarray(value, dtype=float).reshape(-1)
+    if x.size == 1:
+        x = np.full(n, float(x[0]))
+    if x.size != n:
+        raise ArmLoadError(f"{what}: {x.size} entries for {n} joints")
+    return x

@@ -10,6 +10,8 @@ from pydrake.multibody.tree import (
     SpatialInertia,
 )
 
+from chop_drake.systems.arms.chain_lumped import ChainParameters
+
 # The names of a joint's friction parameters, per friction kind (in the
 # order of Friction.linear_rows).
 FRICTION_NAMES = {"coulomb_viscous": ("viscous", "coulomb_a", "coulomb_c"),
@@ -84,6 +86,10 @@ class LumpedParameters:
     The regressor is evaluated numerically, one plant context per body (the
     others massless): Yp theta = H v and Yr theta = -C^T v + G + F, with
     C^T v = H_dot v - C v and H_dot v by central differences of H along v.
+    Where the model's plant is a serial chain (``model.chain_reason`` is
+    None), the same columns come from the chain kernels
+    (:class:`~chop_drake.systems.arms.chain_lumped.ChainParameters`), and
+    :attr:`chain` holds the chain's tables as functions of theta.
     """
 
     def __init__(self, model):
@@ -107,12 +113,22 @@ class LumpedParameters:
             ctx = plant.CreateDefaultContext()
             scale_parameters(plant, ctx, nominal, ({b: 1.0}, zero[1]))
             self._contexts.append(ctx)
-        self._rotor_terms = []
+        self._rotor_terms, rotor_contexts = [], []
         for i in self.rotors:
             ctx = plant.CreateDefaultContext()
             scale_parameters(plant, ctx, nominal, (zero[0], {i: 1.0}))
+            rotor_contexts.append(ctx)
             self._rotor_terms.append(
                 np.diag(model.joint_block(plant.CalcMassMatrix(ctx))))
+        # The chain's tables as functions of theta, where the model's
+        # plant is a serial chain (else None: the plant's calls).
+        self.chain = None
+        if model.chain_reason is None:
+            rest = plant.CreateDefaultContext()
+            scale_parameters(plant, rest, nominal, 0.0)
+            chain = ChainParameters(plant, model._joints, self._contexts,
+                                    rotor_contexts, rest)
+            self.chain = chain if chain.reason is None else None
         f = model.friction.coeffs[list(model.friction.linear_rows)]
         self.nominal = np.concatenate([
             np.ones(len(self.bodies) + len(self.rotors)), f.T.ravel()])
@@ -127,7 +143,12 @@ class LumpedParameters:
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
         qq, vq = (q, v) if m._identity else (m._Ti @ q, m._Ti @ v)
-        for k, ctx in enumerate(self._contexts):
+        # The chain needs the identity coordinates (chain_reason).
+        contexts = self._contexts
+        if self.chain is not None:
+            self.chain.body_columns(q, v, Yp, Yr, eps)
+            contexts = ()
+        for k, ctx in enumerate(contexts):
             m.set_joint_positions(ctx, qq + eps * vq)
             Hp = m.joint_block(plant.CalcMassMatrix(ctx))
             m.set_joint_positions(ctx, qq - eps * vq)
@@ -150,17 +171,23 @@ class LumpedParameters:
             Yr[j, k0 + k * j:k0 + k * j + k] = basis[:, j]
         return Yp, Yr
 
-    def apply(self, theta, context):
-        """Writes theta into the model's context and friction."""
+    def apply(self, theta, context=None):
+        """Writes theta into the model's friction and, unless ``context``
+        is None, into that plant context. Returns the chain's tables at
+        theta (:attr:`chain`), or None."""
         nb, nr = len(self.bodies), len(self.rotors)
-        scale_parameters(
-            self.model.plant, context, self._nominal,
-            (dict(zip(self.bodies, theta[:nb], strict=True)),
-             dict(zip(self.rotors, theta[nb:nb + nr], strict=True))),
-        )
+        if context is not None:
+            scale_parameters(
+                self.model.plant, context, self._nominal,
+                (dict(zip(self.bodies, theta[:nb], strict=True)),
+                 dict(zip(self.rotors, theta[nb:nb + nr], strict=True))),
+            )
         friction = self.model.friction
         rows = list(friction.linear_rows)
         coeffs = friction.coeffs.copy()
         coeffs[rows] = np.asarray(theta[nb + nr:], dtype=float).reshape(
             self._n, len(rows)).T
         friction.coeffs = np.ascontiguousarray(coeffs)
+        if self.chain is None:
+            return None
+        return self.chain.tables(theta[:nb], theta[nb:nb + nr])

@@ -22,13 +22,13 @@ route: its own continuous plant) or from a user's finalized plant,
 continuous or discrete, and optionally one model instance of it
 (:meth:`MultibodyModel.from_plant`): then delta = q of that instance's
 joints, and H, C v, G are the rows (and columns) of that instance's
-velocities (exact when no other instance moves it, e.g. a second arm or a
-welded table beside it). Joint damping (``<dynamics damping=...>``, which
-MultibodyPlant applies) is part of the viscous friction.
+velocities (exact when no other instance moves it). Joint damping
+(``<dynamics damping=...>``) is part of the viscous friction.
 
 The load change scales every body's mass and rotational inertia (centres
-of mass fixed), every rotor inertia and the friction by one factor:
-:func:`scale_parameters` sets that in a context of the plant.
+of mass fixed), every rotor inertia and the friction by one factor
+(:func:`scale_parameters`); the adaptive CHOC moves the lumped parameters
+(:class:`LumpedParameters`), on a chain as the kernels' tables.
 """
 
 import copy
@@ -50,6 +50,7 @@ from chop_drake.systems.arms.joints import (
     add_arm,
     arm_joints,
     joint_damping,
+    joint_vector,
 )
 from chop_drake.systems.arms.lumped import (
     LumpedParameters,
@@ -181,8 +182,9 @@ class MultibodyModel(RobotModel):
             raise ArmLoadError(
                 f"friction has {self.friction.n} joints, the model {n}"
             )
-        self.torque_lower = _vector(torque_lower, n, "torque lower bound")
-        self.torque_upper = _vector(torque_upper, n, "torque upper bound")
+        lower, upper = torque_lower, torque_upper
+        self.torque_lower = joint_vector(lower, n, "torque lower bound")
+        self.torque_upper = joint_vector(upper, n, "torque upper bound")
         lo = self.joint_rows(plant.GetPositionLowerLimits())
         hi = self.joint_rows(plant.GetPositionUpperLimits())
         # Limits in delta coordinates: exact for T = I, else unbounded.
@@ -266,8 +268,10 @@ class MultibodyModel(RobotModel):
         return None if isinstance(chain, str) else chain
 
     def without_chain(self):
-        """A copy of this model (sharing its plant and context) taking H
-        and C v + G from the plant's calls (``chop-drake bench``)."""
+        """A copy (sharing the plant and its context, with the parameters)
+        that calls the plant for H, C v + G (``chop-drake bench``)."""
+        if getattr(self, "_lumped", None) is not None:
+            self._lumped.apply(self._theta, self.context)
         other = copy.copy(self)
         other._chain = "without_chain(): the plant's calls"
         return other
@@ -277,19 +281,21 @@ class MultibodyModel(RobotModel):
             self._chain = ("the controller coordinates are not the plant's"
                            if not self._identity else chain_tables(
                                self.plant, self.context, self._joints))
+            self._initial_chain = self._chain
         return self._chain
 
-    def _chain_call(self, q, v, H, h, gravity=True):
-        E, p, axis, mass, mc, Io, g, reflected = self._chain
+    def _chain_call(self, q, v, H, h, gravity=True, tables=None):
+        E, p, axis, mass, mc, Io, g, reflected = tables or self._chain
         chain_dynamics(np.ascontiguousarray(q, dtype=float),
                        np.ascontiguousarray(v, dtype=float), E, p, axis,
                        mass, mc, Io, g if gravity else np.zeros(3),
                        reflected, H, h)
 
-    def mass_matrix(self, q):
-        if not isinstance(self._chain_tables(), str):
+    def mass_matrix(self, q, tables=None):
+        if not isinstance(self._chain_tables(), str) or tables:
             H = np.empty((self.n, self.n))
-            self._chain_call(q, np.zeros(self.n), H, np.empty(0))
+            self._chain_call(q, np.zeros(self.n), H, np.empty(0),
+                             tables=tables)
             return H
         self._set(q)
         M = self.joint_block(self.plant.CalcMassMatrix(self.context))
@@ -297,6 +303,9 @@ class MultibodyModel(RobotModel):
 
     def initial_mass_matrix(self, q):
         """H(q) with the parameters the model was built with (kept)."""
+        self._chain_tables()
+        if not isinstance(self._initial_chain, str):
+            return self.mass_matrix(q, self._initial_chain)
         q = np.asarray(q, dtype=float)
         self.set_joint_positions(self._initial_context,
                                  q if self._identity else self._Ti @ q)
@@ -374,27 +383,17 @@ class MultibodyModel(RobotModel):
         return self._theta.copy()
 
     def set_parameters(self, theta):
-        """Uses the lumped parameters theta from now on (writing them into
-        the plant's context costs a call per body: skipped when equal)."""
+        """Uses the lumped parameters theta from now on: as the chain's
+        tables, else written into the context (a call per body)."""
         theta = np.array(theta, dtype=float)
         lumped = self.lumped
         if np.array_equal(theta, self._theta):
             return
-        lumped.apply(theta, self.context)
+        tables = lumped.apply(theta, None if lumped.chain else self.context)
         self._theta = theta
-        # Read again from the context at the next call (the adaptive CHOC
-        # moves theta at every sample: it keeps the plant's calls).
-        self._chain = "the parameters moved from the model's"
+        self._chain = tables if tables is not None else (
+            "the parameters moved from the model's")
 
     def regressor(self, q, v):
         """(Yp, Yr): H v = Yp theta, -C^T v + G + F = Yr theta."""
         return self.lumped.regressor(q, v)
-
-
-def _vector(value, n, what):
-    x = np.asarray(value, dtype=float).reshape(-1)
-    if x.size == 1:
-        x = np.full(n, float(x[0]))
-    if x.size != n:
-        raise ArmLoadError(f"{what}: {x.size} entries for {n} joints")
-    return x
