@@ -6,7 +6,7 @@ and short closed loops through a load change, continuous and zoh."""
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from chop_drake.configuration import load_config
@@ -175,6 +175,62 @@ def test_estimator_ports_and_purge_on_a_change():
     assert block._unpack_stack(block_ctx)[0] == 0  # purged
     sim.AdvanceTo(1.5)
     assert block._unpack_stack(block_ctx)[0] == 5
+
+
+class _Motion(LeafSystem):
+    """q = q0 + v t at a constant v, and the torque that moves the model
+    so (its C v + G + F: v_dot = 0)."""
+
+    def __init__(self, model, q0, v):
+        super().__init__()
+        self._model, self._q0, self._v = model, q0, v
+        n = model.n
+        self.DeclareVectorOutputPort("state", 2 * n, self.CalcState)
+        self.DeclareVectorOutputPort("tau", n, self.CalcTau)
+
+    def _q(self, context):
+        return self._q0 + self._v * context.get_time()
+
+    def CalcState(self, context, output):
+        output.SetFromVector(np.concatenate([self._q(context), self._v]))
+
+    def CalcTau(self, context, output):
+        output.SetFromVector(self._model.dynamics(self._q(context),
+                                                  self._v)[1])
+
+
+def test_filters_in_torque_units_keep_the_filtered_identity():
+    """On the PUMA 560 (torque scales 1.2-150 N m) the continuous filters
+    are state in units of each joint's torque scale; read back, they
+    satisfy tau_f = Y_f theta along a known motion (the residual port,
+    every term filtered: tau_f, Yp_f, Yr_f), and tau_f is the torque
+    through 1/(lambda s + 1)."""
+    model = make_model(RobotConfig(name="puma560"))
+    config = AdaptationConfig(kind="concurrent_learning")
+    est = ParameterEstimator(config, model)
+    builder = DiagramBuilder()
+    block = builder.AddSystem(est)
+    q0, v = np.array([0.1, -0.6, 0.4, 0.2, -0.3, 0.5]), np.full(6, 0.3)
+    motion = builder.AddSystem(_Motion(model, q0, v))
+    for name in ("state", "tau"):
+        builder.Connect(motion.GetOutputPort(name), block.GetInputPort(name))
+    from pydrake.systems.analysis import Simulator
+
+    sim = Simulator(builder.Build())
+    sim.get_mutable_integrator().set_target_accuracy(1e-9)
+    sim.AdvanceTo(0.3)
+    ctx = block.GetMyContextFromRoot(sim.get_context())
+    unit = np.maximum(1.0, np.maximum(-model.torque_lower,
+                                      model.torque_upper))
+    assert unit.max() > 100.0
+    stored = ctx.get_continuous_state_vector().CopyToVector()[:6]
+    tau = model.dynamics(q0 + 0.3 * v, v)[1]
+    # tau_f of a torque that moved slowly: about tau (1 - e^-6) late.
+    np.testing.assert_allclose(stored * unit, tau, rtol=0.05, atol=1e-3)
+    residual = block.GetOutputPort("residual").Eval(ctx)
+    assert np.abs(residual).max() < 1e-6 * np.abs(tau).max()
+    np.testing.assert_allclose(block.GetOutputPort("theta_hat").Eval(ctx),
+                               model.parameters, rtol=1e-9)
 
 
 @pytest.mark.parametrize("dead_zone, moves", [(0.3, False), (0.1, True)])

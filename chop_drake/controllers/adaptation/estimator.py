@@ -49,6 +49,8 @@ from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
 from chop_drake.controllers.adaptation.kernels import (
     dominates,
     gauss_newton_rate,
+    parameter_scales,
+    sigma_min,
 )
 
 
@@ -92,7 +94,7 @@ class ParameterEstimator(LeafSystem):
         self._theta0 = np.asarray(model.parameters, dtype=float)
         n, m = model.n, self._theta0.size
         self._n, self._m = n, m
-        self._scale = _scales(self._theta0, n)
+        self._scale = parameter_scales(self._theta0, n)
         lo, hi = config.bounds
         t0 = self._theta0
         self._lo = np.where(t0 > 0, lo * t0, np.where(t0 < 0, hi * t0,
@@ -116,6 +118,18 @@ class ParameterEstimator(LeafSystem):
         self._xi0 = self._theta0 / self._scale
         self._x0 = np.zeros(size)
         self._x0[self._sl["theta"]] = self._theta0
+        # The continuous filters are kept in units of their joint's torque
+        # scale, max(1 N m, |chi|): the integrator's error control is
+        # absolute, and in N m it held a 150 N m joint's filters to 1e-4 N m
+        # (twice the nominal run's steps on the PUMA 560). The Scorbot's
+        # scale is 1 N m. theta_hat and the discrete variant: unscaled.
+        self._unit = np.ones(size)
+        if self._T is None:
+            u = np.maximum(1.0, np.maximum(-np.asarray(model.torque_lower),
+                                           np.asarray(model.torque_upper)))
+            self._unit[self._sl["tau_f"]] = u
+            self._unit[self._sl["Yp_f"]] = np.repeat(u, m)
+            self._unit[self._sl["Yr_f"]] = np.repeat(u, m)
         if self._T is None:
             self._xs = self.DeclareContinuousState(BasicVector(self._x0))
         else:
@@ -176,7 +190,8 @@ class ParameterEstimator(LeafSystem):
     # -- the state -------------------------------------------------------
     def _x(self, context):
         if self._T is None:
-            return context.get_continuous_state_vector().CopyToVector()
+            return (context.get_continuous_state_vector().CopyToVector()
+                    * self._unit)
         return context.get_discrete_state(self._xs).CopyToVector()
 
     def Initialize(self, context, state):
@@ -192,7 +207,8 @@ class ParameterEstimator(LeafSystem):
             x[self._sl["Yp_prev"]] = Yp.ravel()
             x[self._sl["Yr_prev"]] = Yr.ravel()
         if self._T is None:
-            state.get_mutable_continuous_state().SetFromVector(x)
+            state.get_mutable_continuous_state().SetFromVector(
+                x / self._unit)
         else:
             state.get_mutable_discrete_state(self._xs).SetFromVector(x)
 
@@ -256,7 +272,7 @@ class ParameterEstimator(LeafSystem):
             Ys = Yj * S
             A += Ys.T @ Ys
             c += Ys.T @ tj
-        value.set_value((A, c, _sigma_min(Y, S), float(np.sum(t * t))))
+        value.set_value((A, c, sigma_min(Y, S), float(np.sum(t * t))))
 
     def _in_dead_zone(self, A, c, tt, theta):
         """The stack's residual sum_j |t_j - Y_j theta|^2 = tt - 2 xi^T c
@@ -296,7 +312,8 @@ class ParameterEstimator(LeafSystem):
         if self._T is not None:
             return  # the discrete variant has no continuous state
         filt, dtheta = self.rates(context)
-        derivatives.SetFromVector(np.concatenate([filt, dtheta]))
+        derivatives.SetFromVector(
+            np.concatenate([filt, dtheta]) / self._unit)
 
     def Update(self, context, discrete_state):
         """One sample of the discrete variant at t_k: the equation of the
@@ -344,11 +361,11 @@ class ParameterEstimator(LeafSystem):
             rows.append(Yf.copy())
             taus.append(tau_f.copy())
         else:
-            best, best_i = _sigma_min(np.array(rows), self._scale), -1
+            best, best_i = sigma_min(np.array(rows), self._scale), -1
             for i in range(P):
                 trial = np.array(rows)
                 trial[i] = Yf
-                s = _sigma_min(trial, self._scale)
+                s = sigma_min(trial, self._scale)
                 if s > best:
                     best, best_i = s, i
             if best_i >= 0:
@@ -370,22 +387,3 @@ class ParameterEstimator(LeafSystem):
     def CalcSigma(self, context, output):
         output.SetFromVector([self._info.Eval(context)[2]])
 
-
-def _scales(theta0, n):
-    """Per-parameter scale: |theta0_i|, or (for a zero nominal, such as a
-    symmetric Coulomb's c) the largest nominal magnitude of the last 3n
-    (friction) or of all entries."""
-    s = np.abs(theta0).astype(float)
-    fallback = np.abs(theta0[-3 * n:]).max() if theta0.size >= 3 * n else (
-        np.abs(theta0).max())
-    return np.where(s > 0, s, max(fallback, 1e-9))
-
-
-def _sigma_min(Y, scale):
-    """Smallest singular value of the stacked, scaled, normalized rows."""
-    if len(Y) == 0:
-        return 0.0
-    rows = np.concatenate([y * scale for y in Y], axis=0)
-    rows = rows / (1.0 + np.linalg.norm(rows, axis=1, keepdims=True))
-    s = np.linalg.svd(rows, compute_uv=False)
-    return float(s[-1]) if rows.shape[0] >= rows.shape[1] else 0.0

@@ -1,4 +1,5 @@
-"""The parameter estimator's update (issue 13) as a numba kernel."""
+"""The parameter estimator's update (issue 13) as a numba kernel, and
+the numpy helpers of its parameters' scales and its stack."""
 
 import numpy as np
 
@@ -68,3 +69,23 @@ def dominates(H, H0, margin):
             A[i, j] = H[i, j] - margin * H0[i, j]
     b = np.zeros(n, dtype=H.dtype)
     return cholesky_solve(A, b, n, True)
+
+
+def parameter_scales(theta0, n):
+    """Per-parameter scale: |theta0_i|, or (for a zero nominal, such as a
+    symmetric Coulomb's c) the largest nominal magnitude of the last 3n
+    (friction) or of all entries."""
+    s = np.abs(theta0).astype(float)
+    fallback = np.abs(theta0[-3 * n:]).max() if theta0.size >= 3 * n else (
+        np.abs(theta0).max())
+    return np.where(s > 0, s, max(fallback, 1e-9))
+
+
+def sigma_min(Y, scale):
+    """Smallest singular value of the stacked, scaled, normalized rows."""
+    if len(Y) == 0:
+        return 0.0
+    rows = np.concatenate([y * scale for y in Y], axis=0)
+    rows = rows / (1.0 + np.linalg.norm(rows, axis=1, keepdims=True))
+    s = np.linalg.svd(rows, compute_uv=False)
+    return float(s[-1]) if rows.shape[0] >= rows.shape[1] else 0.0
