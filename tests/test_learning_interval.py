@@ -19,12 +19,13 @@ from chop_drake.controllers.choc.law import ChocLaw
 from chop_drake.systems.arms.registry import RobotConfig, make_model
 
 
-def _critic(interval):
+def _critic(interval, rest=0.0):
     model = make_model(RobotConfig(name="planar2"))
     q0 = np.array([0.1, 1.5])
     c = dataclasses.replace(
         ChocConfig(), nu1=[-4.0, -2.0], nu2=[4.5, 2.3], psi_nu1=[-0.1] * 2,
-        psi_nu2=[0.15] * 2, learning_interval=interval)
+        psi_nu2=[0.15] * 2, learning_interval=interval,
+        learning_rest_rate=rest)
     law = ChocLaw(c, model, q0)
     critic = ChocCritic(law, law.initial_weights("riccati"))
     ctx = critic.CreateDefaultContext()

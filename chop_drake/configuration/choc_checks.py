@@ -107,6 +107,10 @@ def validate_choc(config, n):
     if not 0.0 <= c.learning_interval < math.inf:
         _fail("choc.learning_interval", c.learning_interval,
               "must be a finite time >= 0 (s; 0: at every evaluation)")
+    if not 0.0 <= c.learning_rest_rate < math.inf:
+        _fail("choc.learning_rest_rate", c.learning_rest_rate,
+              "must be a finite rate >= 0 (1/s; 0: the learner never "
+              "rests)")
     if c.learning_until is not None and not (
             math.isfinite(c.learning_until) and c.learning_until >= 0):
         _fail("choc.learning_until", c.learning_until,

@@ -178,6 +178,15 @@ class ChocConfig:
     # riccati) 0.01 s tracks as 0 does; from zero weights the held step
     # diverges (docs/readings.md#learning-schedule).
     learning_interval: float = 0.0
+    # The continuous Gauss-Newton learner rests while it has converged:
+    # every LEARNER_INTERVAL (10 ms) an event runs it at the current
+    # weights and pose, and while |w_dot| / |w| is below this rate (1/s)
+    # w_dot is 0 and the law's evaluations leave the learner out, until a
+    # check finds it above (a moved theta_hat or pose). 1e-9: the flow
+    # has converged to round-off (the weights then sit within 1e-9 / alpha
+    # of its fixed point); 0: never rests, the ODE of eq 39
+    # (docs/readings.md#learning-schedule).
+    learning_rest_rate: float = 1.0e-9
     # The sampled learner's schedule (variant zoh). The learner runs every
     # learning_period samples and then takes a weight step of
     # learning_period T (forward Euler over the skipped samples); between
@@ -244,6 +253,7 @@ def preset(name):
             stack_points="frozen",
             sampled_design="hold",
             friction_band=math.inf,
+            learning_rest_rate=0.0,
         )
     raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
 

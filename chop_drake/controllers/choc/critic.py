@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from chop_drake.controllers.choc.config import LEARNER_INTERVAL
 from chop_drake.controllers.choc.stack import StackLayout, stack_pairs
 
 
@@ -59,6 +60,15 @@ class ChocCritic(LeafSystem):
     costs about 40 times the rest of the law, ``chop-drake bench``), and
     with ``psi_star_dot`` on, d/dt psi* leaves out the weights' rate. T_L
     = 0: the learner at every derivative evaluation, the ODE of eq 39.
+
+    ``learning_rest_rate`` r > 0 (the config's; 1e-9 /s by default, with
+    the Gauss-Newton learner at every evaluation): every LEARNER_INTERVAL
+    an event runs the learner at the current weights and pose, and the
+    learner rests while |w_dot| <= r |w| there (a discrete-state group
+    [resting, the learner's residual]): w_dot = 0 and the evaluations leave
+    the learner out, until a check finds it moving again (theta or the
+    pose moved its fixed point). Its flow is autonomous in the weights and
+    G, so a converged learner's evaluation changes nothing but its cost.
     """
 
     def __init__(self, law, initial_weights, num_parameters=0):
@@ -93,6 +103,16 @@ class ChocCritic(LeafSystem):
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=self._interval, offset_sec=0.0,
                 update=self.UpdateLearner,
+            )
+        self._rest = None
+        self._rest_rate = float(c.learning_rest_rate)
+        if (self._held is None and c.learning == "gauss_newton"
+                and self._rest_rate > 0.0):
+            # [resting (1) or not (0), the learner's residual at the check]
+            self._rest = self.DeclareDiscreteState(2)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=LEARNER_INTERVAL, offset_sec=0.0,
+                update=self.UpdateRest,
             )
         self._stack = None
         if c.learning == "paper" and c.stack == "recorded":
@@ -157,8 +177,13 @@ class ChocCritic(LeafSystem):
             Gc=Gc,
         )
 
+    def _resting(self, context):
+        return (self._rest is not None and context.get_discrete_state(
+            self._rest).GetAtIndex(0) > 0.5)
+
     def CalcStep(self, context, abstract_value):
-        abstract_value.set_value(self._evaluate(context, self._held is None))
+        abstract_value.set_value(self._evaluate(
+            context, self._held is None and not self._resting(context)))
 
     def EvalStep(self, context):
         """The cached :class:`~chop_drake.controllers.choc.law_step.LawStep`."""
@@ -175,6 +200,9 @@ class ChocCritic(LeafSystem):
         if self._held is not None:
             bellman = [bellman[0], context.get_discrete_state(
                 self._held).GetAtIndex(self._law.num_weights)]
+        elif self._resting(context):
+            bellman = [bellman[0], context.get_discrete_state(
+                self._rest).GetAtIndex(1)]
         output.SetFromVector(bellman)
 
     def CalcZ(self, context, output):
@@ -188,7 +216,19 @@ class ChocCritic(LeafSystem):
             held = context.get_discrete_state(self._held).value()
             derivatives.SetFromVector(held[:-1])
             return
+        # Resting, the step left the learner out: its w_dot is 0.
         derivatives.SetFromVector(self.EvalStep(context).wdot)
+
+    def UpdateRest(self, context, discrete_state):
+        """The resting learner's check: the learner at this instant; it
+        rests while |w_dot| <= learning_rest_rate |w|."""
+        step = self._evaluate(context, True)
+        w = self.get_weights(context)
+        scale = float(np.linalg.norm(w))
+        resting = scale > 0.0 and (
+            float(np.linalg.norm(step.wdot)) <= self._rest_rate * scale)
+        discrete_state.get_mutable_vector(self._rest).SetFromVector(
+            [float(resting), step.bellman[1]])
 
     def UpdateLearner(self, context, discrete_state):
         """The held learner's event: w_dot and the residual at this
