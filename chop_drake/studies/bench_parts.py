@@ -299,7 +299,8 @@ def _sample_us(law, calls):
 def law_cost_by_joints(n_calls=2000):
     """us per law evaluation against the number of joints, with the
     Gauss-Newton learner (at its nz^2 extrapolation states) and without it
-    (what a derivative evaluation pays with ``learning_interval`` > 0):
+    (what a derivative evaluation pays with ``learning_interval`` > 0, and
+    while the learner rests, ``learning_rest_rate``):
     planar2 (2), the Scorbot (3), the PUMA 560 (6), the Panda (7) and a
     12-joint chain (the stress case); the nominal H(q) evaluated once
     outside the timed call. Returns (rows, fitted exponents)."""
