@@ -309,8 +309,10 @@ def test_the_step_kernel_knows_every_option():
         # Where the general step computes the learner (step_general and
         # prefetch), not what it computes: the fused kernel has no thread.
         "learning_thread",
-        # The continuous critic's schedule: validation refuses it at zoh.
-        "learning_interval"}
+        # The continuous critic's schedule: validation refuses the first
+        # at zoh; the second is the continuous critic's only (zoh's
+        # learner rests by learning_freeze_residual).
+        "learning_interval", "learning_rest_rate"}
 
 
 def test_single_precision_clip_stays_inside_the_bounds():

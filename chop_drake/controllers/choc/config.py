@@ -185,7 +185,8 @@ class ChocConfig:
     # check finds it above (a moved theta_hat or pose). 1e-9: the flow
     # has converged to round-off (the weights then sit within 1e-9 / alpha
     # of its fixed point); 0: never rests, the ODE of eq 39
-    # (docs/readings.md#learning-schedule).
+    # (docs/readings.md#learning-schedule). The continuous critic's only:
+    # at zoh the sampled learner stops by learning_freeze_residual.
     learning_rest_rate: float = 1.0e-9
     # The sampled learner's schedule (variant zoh). The learner runs every
     # learning_period samples and then takes a weight step of
