@@ -221,8 +221,10 @@ class ChocCritic(LeafSystem):
 
     def UpdateRest(self, context, discrete_state):
         """The resting learner's check: the learner at this instant; it
-        rests while |w_dot| <= learning_rest_rate |w|."""
-        step = self._evaluate(context, True)
+        rests while |w_dot| <= learning_rest_rate |w|. Not resting, the
+        cached step already ran it here."""
+        step = (self._evaluate(context, True) if self._resting(context)
+                else self.EvalStep(context))
         w = self.get_weights(context)
         scale = float(np.linalg.norm(w))
         resting = scale > 0.0 and (

@@ -135,10 +135,6 @@ def joint_damping(joints):
     return np.array([float(j.default_damping_vector()[0]) for j in joints])
 
 
-__all__ = ["ArmLoadError", "actuated_joints", "add_arm", "arm_joints",
-           "joint_damping", "make_parser"]
-
-
 def joint_vector(value, n, what):
     """``value`` (one number or n) as n floats, or an ArmLoadError naming
     ``what``."""
@@ -148,3 +144,8 @@ def joint_vector(value, n, what):
     if x.size != n:
         raise ArmLoadError(f"{what}: {x.size} entries for {n} joints")
     return x
+
+
+__all__ = ["ArmLoadError", "actuated_joints", "add_arm", "arm_joints",
+           "joint_damping", "joint_vector", "make_parser"]
+
