@@ -12,7 +12,7 @@ from chop_drake.analysis.metrics import torque_variation
 from chop_drake.configuration import ConfigError, load_config
 from chop_drake.controllers.limits.saturation import tau_a_band
 from chop_drake.controllers.sampled import design as sd
-from chop_drake.controllers.sampled import design_cache
+from chop_drake.controllers.sampled import design_cache, plant_period
 from chop_drake.controllers.sampled import kernels as sk
 from chop_drake.controllers.sampled import tuning as sampled_tuning
 from chop_drake.controllers.sampled.discrete import DiscreteChoc
@@ -64,7 +64,7 @@ def _predicted_and_integrated(model, q, v, tau, period):
     sk.predict_state(q, v, tau, np.zeros(model.n), H, h,
                      model.friction.coeffs, model.friction.epsilon, period,
                      qn, vn)
-    x = sd._plant_period(model, np.concatenate([q, v]), tau, period,
+    x = plant_period._plant_period(model, np.concatenate([q, v]), tau, period,
                          substeps=200)
     return qn - x[:model.n], vn - x[model.n:], vn - v
 
@@ -538,7 +538,7 @@ def test_the_design_plant_period_stops_at_an_overflow():
     """A nearly singular inertia makes the design's RK4 period overflow:
     the state becomes NaN, and the model (whose MultibodyPlant rejects a
     non-finite velocity by ending the process) is not called with it."""
-    from chop_drake.controllers.sampled.design import _plant_period
+    from chop_drake.controllers.sampled.plant_period import _plant_period
 
     class Model:
         n, calls = 1, 0
@@ -552,3 +552,70 @@ def test_the_design_plant_period_stops_at_an_overflow():
         x = _plant_period(Model(), np.array([0.0, 1.0]), np.zeros(1), 0.01)
     assert np.all(np.isnan(x))
     assert 0 < Model.calls < 4 * 8
+
+
+class _StiffJoint:
+    """One joint of inertia m behind a viscous damper d, no gravity:
+    q_ddot = (tau - d v) / m, a mode of d / m = 2,500 /s (a random
+    7-joint arm's wrist)."""
+
+    n, m, d = 1, 4.0e-4, 1.0
+
+    def forward_dynamics(self, q, v, tau):
+        return (tau - self.d * v) / self.m
+
+
+def test_the_design_plant_period_follows_a_stiff_joint():
+    """The one-period map of the stiff joint against its exact solution
+    (A = [[1, (1 - e) / lam], [0, e]], e = exp(-lam T), B = [(T - (1 - e)
+    / lam) / d, (1 - e) / d]): the substeps follow the mode (8 RK4
+    substeps of 10 ms grow it 53-fold per period), and the
+    linearization is the exact map's."""
+    joint, period = _StiffJoint(), 0.01
+    lam = joint.d / joint.m
+    e = np.exp(-lam * period)
+    k = plant_period.plant_substeps(joint, np.zeros(1), np.zeros(1),
+                                    np.zeros(1), period)
+    assert k >= lam * period / plant_period.PLANT_STEP_RHO
+    x0 = np.array([0.0, 1.0])
+    fixed = plant_period._plant_period(joint, x0, np.zeros(1), period)
+    assert abs(fixed[1]) > 10.0
+    A, B = plant_period.plant_linearization(joint, np.zeros(1), np.ones(1),
+                                            np.ones(1), period)
+    np.testing.assert_allclose(A, [[1.0, (1 - e) / lam], [0.0, e]],
+                               rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(
+        B, [[(period - (1 - e) / lam) / joint.d], [(1 - e) / joint.d]],
+        rtol=1e-5, atol=1e-9)
+
+
+def test_a_design_that_meets_no_target_warns_and_runs_softest(monkeypatch):
+    """No Theta scale reaches the damping: the design says so and keeps
+    the smallest scale; one that does is found without a warning."""
+    monkeypatch.setattr(sd, "loop_damping", lambda s, *a: -0.5 + 0.1 * s)
+    with pytest.warns(sd.SampledDesignWarning, match="no Theta scale"):
+        d = sd.theta_scale(lambda s: s, [None], [None], False, [0.0], 0.1)
+    assert d.theta_scale == sd.S_MIN and d.damping < 0.1
+    monkeypatch.setattr(sd, "loop_damping", lambda s, *a: 0.3 - 0.4 * s)
+    d = sd.theta_scale(lambda s: s, [None], [None], False, [0.0], 0.1)
+    assert 0.4 < d.theta_scale <= 0.5 and d.damping >= 0.1
+
+
+def test_the_design_linearizes_each_plant_once(scorbot, monkeypatch):
+    """Across a design's Theta scales the plant's period map at a pose is
+    the same: it is computed once, and the loop is the one computed
+    without the memo."""
+    config, model = scorbot
+    q = make_law(config, model).q_critic
+    v = sd.analysis_velocity(model)
+    calls = []
+    linearize = sd.plant_linearization
+    monkeypatch.setattr(sd, "plant_linearization",
+                        lambda *a: calls.append(1) or linearize(*a))
+    seen = {}
+    for s in (1.0, 0.5):
+        ctrl = _controller(config, model, theta_scale=s)
+        J = sd.loop_jacobian(ctrl, model, q, v, False, plants_seen=seen)
+        np.testing.assert_array_equal(
+            J, sd.loop_jacobian(ctrl, model, q, v, False))
+    assert len(seen) == 1 and len(calls) == 3
