@@ -31,7 +31,10 @@ from chop_drake.controllers.baselines.rac import RacController
 from chop_drake.controllers.choc.law import ChocLaw
 from chop_drake.controllers.choc_controller import ChocController
 from chop_drake.controllers.limits.saturation import make_physical_saturation
-from chop_drake.controllers.sampled.tuning import design_for_config
+from chop_drake.controllers.sampled.tuning import (
+    design_for_config,
+    reference_poses,
+)
 from chop_drake.ports import ControllerPorts
 from chop_drake.systems.arm_description import arm_for_config
 from chop_drake.systems.arms.registry import (
@@ -94,11 +97,15 @@ def make_plant(config):
 def make_law(config, model, dtype=np.float64):
     """The ChocLaw of ``config`` on the nominal ``model``: rho and the
     Riccati start at delta(0), the critic's fixed pose (critic_pose
-    "reference") at delta_ref(0)."""
+    "reference") at delta_ref(0), the loop-rate limit also along one period
+    of the reference (loop_rate_poses "reference")."""
     n = model.n
     q0 = np.asarray(config.plant.initial_state[:n], dtype=float)
     q_ref0, _ = reference_start(config.trajectory, model)
-    return ChocLaw(config.choc, model, q0, q_critic=q_ref0, dtype=dtype)
+    along = config.choc.loop_rate_poses == "reference"
+    return ChocLaw(config.choc, model, q0, q_critic=q_ref0, dtype=dtype,
+                   rate_poses=reference_poses(config, model) if along
+                   else ())
 
 
 def add_choc_controller(builder, config, model, sensed, reference,
@@ -121,7 +128,8 @@ def add_choc_controller(builder, config, model, sensed, reference,
         options=config.choc, sample_period=period,
         adaptation=None if adaptation.kind == "none" else adaptation,
         initial_weights=config.initial_weights, design_pose=q0,
-        critic_pose=q_ref0, sampled_design=design,
+        critic_pose=q_ref0, design_poses=reference_poses(config, model),
+        sampled_design=design,
         hardware=config.hardware if period else None,
         feedthrough=feedthrough, transport_delay=transport_delay,
     ))

@@ -76,6 +76,12 @@ def _documented_default(path, config, empty):
     if path == ("choc", "friction_band"):
         return (math.inf if config.choc.preset == "paper"
                 else FRICTION_BAND[config.variant])
+    if path == ("choc", "loop_rate_poses"):
+        # Along the reference where the limited loop (max_loop_rate) is
+        # already beyond the sample period: 250 rad/s * T >= 1.
+        rate = config.choc.max_loop_rate
+        return ("reference" if config.variant == "zoh" and rate is not None
+                and rate * config.sample_period >= 1.0 else "start")
     if path == ("disturbance", "amplitude"):
         # 2.5 % of the smaller bound magnitude, per joint.
         return [0.025 * min(-a, b) for a, b in zip(config.chi1, config.chi2,

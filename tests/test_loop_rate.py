@@ -161,3 +161,43 @@ def test_the_coupled_limit_keeps_the_last_solvable_weights(monkeypatch):
     assert (r1[0], iterations) == (r, 1)
     assert fastest == pytest.approx(b * np.sqrt(theta / r))
     assert calls[1][0] > r  # the raise that could not be solved
+
+
+def _fastest_along(law, poses):
+    A, B0, _ = law.linearization(law.q_init)
+    loops = lq_rates(A, B0, [law.linearization(q)[1] for q in poses],
+                     law.theta, law.r_eff)
+    return max(float(np.abs(lam).max()) for lam, _, _ in loops)
+
+
+def test_the_limit_holds_along_the_reference():
+    """loop_rate_poses: reference limits the loop at every pose along one
+    period of the reference: the Panda's, limited at its start only, is
+    over 2,000 rad/s where its wrist axes line up; the Scorbot's is below
+    the limit everywhere and keeps its bits."""
+    from chop_drake.controllers.sampled.tuning import reference_poses
+
+    config = load_config(data="robot: {name: panda}")
+    model = make_model(config.robot)
+    poses = reference_poses(config, model)
+    start = _law("robot: {name: panda}")
+    along = _law("robot: {name: panda}\nchoc: {loop_rate_poses: reference}")
+    assert start.c.loop_rate_poses == "start"
+    assert _fastest_along(start, poses) > 2000.0
+    assert _fastest_along(along, poses) <= 250.0 * 1.001
+    assert np.all(along.r >= start.r)
+    scorbot = _law("choc: {loop_rate_poses: reference}")
+    assert np.array_equal(scorbot.r, _law("").r)
+
+
+@pytest.mark.parametrize("data, poses", [
+    ("", "start"), ("variant: zoh", "reference"),
+    ("{variant: zoh, sample_period: 0.001}", "start"),
+    ("{variant: zoh, choc: {loop_rate_poses: start}}", "start"),
+    ("choc: {loop_rate_poses: reference}", "reference")])
+def test_the_limits_poses_by_default(data, poses):
+    """null: along the reference where max_loop_rate T >= 1 (250 rad/s at
+    10 ms), at the start otherwise; a value given is kept."""
+    assert load_config(data=data).choc.loop_rate_poses == poses
+    with pytest.raises(ConfigError, match=r"^choc\.loop_rate_poses"):
+        load_config(data="choc: {loop_rate_poses: everywhere}")

@@ -293,7 +293,7 @@ def test_the_step_kernel_knows_every_option():
         "preset", "K1", "K2", "K3", "K4", "theta", "R", "rho", "alpha",
         "nu1", "nu2", "psi_nu1", "psi_nu2", "tau_a_band", "tanh_gain",
         # The law's R (design time).
-        "max_loop_rate", "loop_rate_modes",
+        "max_loop_rate", "loop_rate_modes", "loop_rate_poses",
         "d_gain", "cost_form", "recenter", "fpsi", "input_matrix",
         "psi_ref_dot", "psi_star_dot", "learning", "stack", "stack_size",
         # In the law's cst, read by choc_kernels.tau_a in every path.

@@ -162,6 +162,7 @@ CHOC_CHOICES = {
     "sampled_design": ("hold", "damping"),
     "extrapolation_states": ("pairs", "minimal"),
     "loop_rate_modes": ("joint", "coupled"),
+    "loop_rate_poses": ("reference", "start"),
 }
 
 

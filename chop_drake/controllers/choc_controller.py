@@ -108,8 +108,10 @@ class ChocController(ControllerPortsMixin, Diagram):
         design_pose: the pose of gamma*, rho and the Riccati start (default:
             the plant's default positions; zeros for a RobotModel).
         critic_pose: the learner's fixed pose (default: design_pose).
-        design_poses: poses the sampled design checks (default: the design
-            and critic poses).
+        design_poses: poses along the reference (n each; default: the
+            design and critic poses): the loop-rate limit holds at each
+            (``options.loop_rate_poses: reference``), and the sampled
+            design checks those of the largest H^-1.
         sampled_design: a SampledDesign computed elsewhere (the config
             route's, on its reference), or None to design here.
         hardware: the sampled step's HardwareConfig (None: ideal).
@@ -142,7 +144,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         opts = complete_options(ChocConfig() if options is None else options,
                                 n, lower, upper,
                                 scorbot=isinstance(model, ScorbotModel),
-                                sampled=bool(period))
+                                sampled=bool(period),
+                                sample_period=period)
         q0 = np.asarray(_default_pose(model) if design_pose is None
                         else design_pose, dtype=float)
         qc = q0 if critic_pose is None else np.asarray(critic_pose, float)
@@ -215,7 +218,9 @@ def _law(model, opts, q0, qc, period, hw, limits, design, poses):
 
     # The loop-rate limit is the unscaled law's: the sampled design's
     # Theta scale then slows the limited loop further.
-    base = fixed_input_weights(opts, ChocLaw(opts, model, q0, q_critic=qc))
+    base = fixed_input_weights(opts, ChocLaw(
+        opts, model, q0, q_critic=qc, rate_poses=() if poses is None
+        else poses))
 
     def law_with(s, learning=None, dtype=np.float64):
         o = dataclasses.replace(

@@ -65,6 +65,18 @@ class ChocConfig:
     # the coupled loop stays fast: a 1 ms random 7-joint arm and the
     # Panda at 10 ms lose tracking, and continuous runs are 5-10x slower).
     loop_rate_modes: str = "coupled"
+    # Where max_loop_rate holds: "start" at delta(0) and the critic's
+    # pose | "reference" there and at the poses along one period of the
+    # reference (the config route's; a ChocController's design_poses): the
+    # fixed critic acts through each pose's H^-1, and a random 7-joint
+    # arm's loop, limited at its start, reaches 14,000 rad/s along its
+    # sine, beyond any sampled design at 10 ms (it loses a joint), while on
+    # the Panda the limit along its reference slows the big joints and it
+    # loses tracking after its doubled load. null: "reference" for a
+    # sampled CHOC with max_loop_rate * T >= 1 (the limited loop is
+    # already beyond the sample period there: the paper's 10 ms), "start"
+    # otherwise (continuous; 1 ms) (docs/readings.md#loop-rate).
+    loop_rate_poses: typing.Optional[str] = None
     # rho: disturbance attenuation level. The paper: 0.5 (below gamma*,
     # infeasible). null = repair "rho": 2 gamma* of the linearized game at
     # delta(0) (see chop_drake.controllers.choc.riccati.gamma_star).

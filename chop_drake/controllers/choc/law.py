@@ -14,10 +14,7 @@ from chop_drake.controllers.choc import analytic_kernels
 from chop_drake.controllers.choc import kernels as kn
 from chop_drake.controllers.choc.basis import Basis
 from chop_drake.controllers.choc.law_step import LawStep, _as, _as_all, _vector
-from chop_drake.controllers.choc.loop_rate import (
-    limit_coupled_rate,
-    limit_loop_rate,
-)
+from chop_drake.controllers.choc.loop_rate import limit_law_rate
 from chop_drake.controllers.choc.riccati import (
     game_riccati,
     gamma_star,
@@ -40,12 +37,16 @@ class ChocLaw:
         q_init: the pose (n) at which gamma*, rho = 2 gamma* and the
             Riccati start are computed (the paper's delta(0)).
         q_critic: the pose of critic_pose "reference" (default q_init).
+        rate_poses: more poses (n each) at which max_loop_rate holds,
+            besides q_init and q_critic (``loop_rate_poses: reference``:
+            the poses along the reference; ignored with ``start``).
         dtype: float64, or float32 for the STM32's single precision (the
             kernels then run on float32 arrays; gamma* and the Riccati
             equation stay float64 design-time computations).
     """
 
-    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64):
+    def __init__(self, choc, model, q_init, q_critic=None, dtype=np.float64,
+                 rate_poses=()):
         c = self.c = choc
         self.model = model
         n = self.n = model.n
@@ -83,27 +84,16 @@ class ChocLaw:
         self.q_init = np.asarray(q_init, dtype=float)
         A, B, D = self.linearization(self.q_init)
         # max_loop_rate: Bryson's tau* weights raised where the loop at
-        # delta(0) or the critic's pose is faster than the limit
-        # (loop_rate; loop_rate_modes: the coupled loop or each joint's).
+        # delta(0), the critic's pose or (loop_rate_poses: reference) a
+        # pose along the reference is faster than the limit (loop_rate;
+        # loop_rate_modes: the coupled loop or each joint's).
         self.loop_rate = None
         if c.R is None and c.max_loop_rate is not None:
-            poses = (self.q_init, q_init if q_critic is None else q_critic)
-            ratio = self.r_eff / self.r
-            if c.loop_rate_modes == "coupled":
-                Bs = [self.linearization(q)[1] for q in poses]
-                r, self.loop_rate, _ = limit_coupled_rate(
-                    A, B, Bs, self.theta, self.r, lambda r: r * ratio,
-                    np.arange(n, nz), c.max_loop_rate)
-            else:
-                hinv = np.max([np.diag(np.linalg.inv(model.mass_matrix(q)))
-                               for q in poses], axis=0)
-                r, self.loop_rate = limit_loop_rate(
-                    hinv, self.cb, self.theta[n:], self.r, ratio,
-                    c.max_loop_rate)
-            # Only the raised entries change (the others keep their bits).
-            raised = r != self.r
-            self.r = np.where(raised, r, self.r)
-            self.r_eff = np.where(raised, r * ratio, self.r_eff)
+            poses = [self.q_init, q_init if q_critic is None else q_critic]
+            if c.loop_rate_poses == "reference":
+                poses += [np.asarray(q, float) for q in rate_poses]
+            self.r, self.r_eff, self.loop_rate = limit_law_rate(
+                self, A, B, poses)
         self.gamma_star = gamma_star(A, B, D, self.theta, self.r_eff)
         self.rho = c.rho if c.rho is not None else 2.0 * self.gamma_star
         warn_if_infeasible(self.rho, self.gamma_star)

@@ -142,6 +142,29 @@ def limit_coupled_rate(A, B0, Bs, theta, r, to_r_eff, entries, limit):
     return r, fastest, MAX_ITERATIONS
 
 
+def limit_law_rate(law, A, B, poses):
+    """(r, r_eff, the fastest rate) of a ChocLaw's Bryson weights under
+    its ``max_loop_rate`` at ``poses`` (its loop_rate_modes: the coupled
+    loop, :func:`limit_coupled_rate`, or each joint's,
+    :func:`limit_loop_rate`), with (A, B) its error system at delta(0).
+    Only the raised entries change: the others keep their bits."""
+    c, n = law.c, law.n
+    ratio = law.r_eff / law.r
+    if c.loop_rate_modes == "coupled":
+        Bs = [law.linearization(q)[1] for q in poses]
+        r, rate, _ = limit_coupled_rate(
+            A, B, Bs, law.theta, law.r, lambda r: r * ratio,
+            np.arange(n, 2 * n), c.max_loop_rate)
+    else:
+        hinv = np.max([np.diag(np.linalg.inv(law.model.mass_matrix(q)))
+                       for q in poses], axis=0)
+        r, rate = limit_loop_rate(hinv, law.cb, law.theta[n:], law.r, ratio,
+                                  c.max_loop_rate)
+    raised = r != law.r
+    return (np.where(raised, r, law.r),
+            np.where(raised, r * ratio, law.r_eff), rate)
+
+
 def fixed_input_weights(options, law):
     """``options`` (a ChocConfig) with R fixed at ``law``'s when the law
     limited its loop rate (``max_loop_rate``): a law made from them with
@@ -153,5 +176,5 @@ def fixed_input_weights(options, law):
                                max_loop_rate=None)
 
 
-__all__ = ["fixed_input_weights", "limit_coupled_rate", "limit_loop_rate",
-           "lq_rates"]
+__all__ = ["fixed_input_weights", "limit_coupled_rate", "limit_law_rate",
+           "limit_loop_rate", "lq_rates"]

@@ -40,12 +40,13 @@ def widen(values, n):
     return None if values is None else [float(x) for x in values]
 
 
-def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False):
+def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False,
+                     sample_period=None):
     """A copy of ``options`` (a ChocConfig) with every arm-dependent null
     filled for n joints and the bounds chi1 < 0 < chi2 (n each); a field
     already set is kept, right or wrong: the law and the validation judge
     it. ``scorbot``: the paper's nu for the Scorbot-ER; ``sampled``: the
-    CHOC runs at a sample period (zoh)."""
+    CHOC runs at a sample period (zoh), ``sample_period`` T (s)."""
     c = copy.deepcopy(options)
     # No broadcast: bounds of the wrong length give nu of that length,
     # which the validation then reports by the user's field (chi1, chi2).
@@ -72,8 +73,21 @@ def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False):
         c.stack_size = num_weights(n)
     if c.friction_band is None:
         c.friction_band = SAMPLED_FRICTION_BAND if sampled else float("inf")
+    if c.loop_rate_poses is None:
+        c.loop_rate_poses = loop_rate_poses(
+            c.max_loop_rate, sample_period if sampled else None)
     return c
 
 
+def loop_rate_poses(max_loop_rate, sample_period):
+    """``choc.loop_rate_poses`` null: "reference" for a sampled CHOC whose
+    limited loop is already beyond its period (max_loop_rate * T >= 1),
+    else "start"."""
+    if (sample_period and max_loop_rate is not None
+            and max_loop_rate * sample_period >= 1.0):
+        return "reference"
+    return "start"
+
+
 __all__ = ["NU_FRACTION", "SAMPLED_FRICTION_BAND", "SCORBOT_NU",
-           "complete_options", "widen"]
+           "complete_options", "loop_rate_poses", "widen"]
