@@ -168,7 +168,8 @@ def test_reproduce_blocks_have_the_structure_of_a_fresh_run(reproduce_2s):
                 continue
             seen.add(name)
             fresh = docs_tables.reproduce_block(name, out)
-            assert docs_tables.structure(name, body) == (
+            assert docs_tables.same_structure(
+                docs_tables.structure(name, body),
                 docs_tables.structure(name, fresh)), (
                 f"{_name(page)}: block {name} is stale; regenerate it with "
                 "python -m chop_drake.studies.docs_tables --reproduce DIR")
@@ -200,6 +201,26 @@ def _study_headers():
         "drop-in": drop_in.drop_in_table({}),
     }
     return {k: docs_tables.table_rows(v)[0] for k, v in tables.items()}
+
+
+def test_count_cells_agree_within_their_tolerance_only():
+    """The reproduce-sampled block's flop counts may differ between
+    machines by up to COUNT_TOLERANCE; a larger change, a count that
+    became "-", or a changed Theta scale is stale."""
+    head = ("| run | Theta scale | flops per step | Cortex-M4F estimate (us) |"
+            "\n|---|---|---|---|\n")
+
+    def block(scale, flops, us):
+        return docs_tables.structure(
+            "reproduce-sampled", head + f"| zoh | {scale} | {flops} | {us} |")
+
+    doc = block("0.379", "26,967", "642")
+    assert docs_tables.same_structure(doc, block("0.379", "30,063", "716"))
+    assert not docs_tables.same_structure(doc, block("0.379", "40,000",
+                                                     "952"))
+    assert not docs_tables.same_structure(doc, block("0.379", "-", "642"))
+    assert not docs_tables.same_structure(doc, block("0.380", "26,967",
+                                                     "642"))
 
 
 def test_study_blocks_have_the_columns_their_study_writes():

@@ -64,11 +64,19 @@ LEARNING_RUNS = ("choc", "choc_riccati", "choc_paper", "choc_adaptive",
 # Per block: the columns whose cells do not depend on the horizon.
 STABLE_COLUMNS = {
     "reproduce-claims": (),
-    "reproduce-sampled": ("Theta scale", "flops per step",
-                          "Cortex-M4F estimate (us)"),
+    "reproduce-sampled": ("Theta scale",),
     "reproduce-learning": (),
     "reproduce-hinf": ("rho", "gamma*", "rho^2"),
 }
+# Per block: stable columns of counts that differ between machines, so
+# compared within COUNT_TOLERANCE: the sampled step's flops, counted on
+# its kernels' Python copy, are 26,967 on one 2-core machine and 30,063 on
+# another (an AMD EPYC) for the same code and the same run, whatever its
+# BLAS core type, numpy (2.3, 2.4), numba target or JIT (each tried).
+COUNT_COLUMNS = {
+    "reproduce-sampled": ("flops per step", "Cortex-M4F estimate (us)"),
+}
+COUNT_TOLERANCE = 0.15
 # Per block: the rows (by first cell) that do not depend on the horizon.
 STABLE_ROWS = {"reproduce-claims": ("the paper's claim",)}
 # A metric window's column header (``10-60 s``, ``0.2-2 s``).
@@ -296,13 +304,37 @@ def structure(name, body):
     header = rows[0]
     keep = [header.index(c) for c in STABLE_COLUMNS.get(name, ())
             if c in header]
+    counts = [header.index(c) for c in COUNT_COLUMNS.get(name, ())
+              if c in header]
     stable_rows = STABLE_ROWS.get(name, ())
     return {
         "header": header,
         "labels": [r[0] for r in rows[1:]],
         "stable_cells": [[r[k] for k in keep] for r in rows[1:]],
         "stable_rows": [r for r in rows[1:] if r[0] in stable_rows],
+        "count_cells": [[_count(r[k]) for k in counts] for r in rows[1:]],
     }
+
+
+def _count(cell):
+    """A count cell ("26,967") as a number; None for "-"."""
+    return None if cell.strip() == "-" else float(cell.replace(",", ""))
+
+
+def same_structure(a, b):
+    """Whether two :func:`structure` results agree: exactly, but for
+    their count cells, within COUNT_TOLERANCE of each other."""
+    if {k: v for k, v in a.items() if k != "count_cells"} != {
+            k: v for k, v in b.items() if k != "count_cells"}:
+        return False
+    for ra, rb in zip(a["count_cells"], b["count_cells"], strict=True):
+        for x, y in zip(ra, rb, strict=True):
+            if (x is None) != (y is None):
+                return False
+            if x is not None and abs(x - y) > COUNT_TOLERANCE * max(
+                    abs(x), abs(y)):
+                return False
+    return True
 
 
 def default_files(root="."):
