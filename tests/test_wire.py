@@ -272,11 +272,14 @@ def test_bad_options_exit_2_naming_the_option(tmp_path, capsys, argv,
 def test_a_station_behind_its_own_clock_still_takes_what_has_come():
     """A station whose own tick runs past the next one (its plant slower
     than real time: here a rate of 1000) applies the commands that came
-    meanwhile, and counts its own lateness, not a missed command."""
+    meanwhile, and counts its own lateness, not a missed command. A tick
+    counts as late once the clock is half a period (5 ms) behind: 2 s of
+    200 ticks get there at 25 us of work per tick (0.2 s needed 250 us,
+    which a fast machine's tick does not take)."""
     from chop_drake.wire.station import SOURCES, StationOptions, StationProcess
 
     config = load_config(data=SCORBOT_ZOH + "parameter_change: null\n")
-    config.duration = 0.2
+    config.duration = 2.0
     station = StationProcess(config, protocol_for(config), StationOptions(
         url="memq://", realtime_rate=1000.0, timing="realtime"))
     _FakeController(station, lambda k: [0.1, 0.2, -0.1])
