@@ -86,8 +86,8 @@ def complete(config):
         c.plant.coulomb_epsilon = float(spec.friction.coulomb_epsilon)
     c.choc = complete_options(c.choc, n, c.chi1, c.chi2,
                               scorbot=is_scorbot(robot),
-                              sampled=c.variant == "zoh",
-                              sample_period=c.sample_period)
+                              sample_period=(c.sample_period
+                                             if c.variant == "zoh" else None))
     chi1, chi2 = np.asarray(c.chi1, float), np.asarray(c.chi2, float)
     d = c.disturbance
     if d.amplitude is None:

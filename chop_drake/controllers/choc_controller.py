@@ -144,8 +144,7 @@ class ChocController(ControllerPortsMixin, Diagram):
         opts = complete_options(ChocConfig() if options is None else options,
                                 n, lower, upper,
                                 scorbot=isinstance(model, ScorbotModel),
-                                sampled=bool(period),
-                                sample_period=period)
+                                sample_period=period or None)
         q0 = np.asarray(_default_pose(model) if design_pose is None
                         else design_pose, dtype=float)
         qc = q0 if critic_pose is None else np.asarray(critic_pose, float)

@@ -40,13 +40,14 @@ def widen(values, n):
     return None if values is None else [float(x) for x in values]
 
 
-def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False,
+def complete_options(options, n, chi1, chi2, scorbot=False,
                      sample_period=None):
     """A copy of ``options`` (a ChocConfig) with every arm-dependent null
     filled for n joints and the bounds chi1 < 0 < chi2 (n each); a field
     already set is kept, right or wrong: the law and the validation judge
-    it. ``scorbot``: the paper's nu for the Scorbot-ER; ``sampled``: the
-    CHOC runs at a sample period (zoh), ``sample_period`` T (s)."""
+    it. ``scorbot``: the paper's nu for the Scorbot-ER; ``sample_period``:
+    T (s) of a sampled (zoh) CHOC, None for the continuous one."""
+    sampled = sample_period is not None
     c = copy.deepcopy(options)
     # No broadcast: bounds of the wrong length give nu of that length,
     # which the validation then reports by the user's field (chi1, chi2).
@@ -74,8 +75,7 @@ def complete_options(options, n, chi1, chi2, scorbot=False, sampled=False,
     if c.friction_band is None:
         c.friction_band = SAMPLED_FRICTION_BAND if sampled else float("inf")
     if c.loop_rate_poses is None:
-        c.loop_rate_poses = loop_rate_poses(
-            c.max_loop_rate, sample_period if sampled else None)
+        c.loop_rate_poses = loop_rate_poses(c.max_loop_rate, sample_period)
     return c
 
 

@@ -49,9 +49,10 @@ def plant_substeps(model, q, v, tau, T):
     """The RK4 substeps over T for the plant at x = [q; v] under tau:
     PLANT_SUBSTEPS, or more where the spectral radius rho of the
     continuous dynamics' Jacobian (central differences) asks for it, so
-    that h rho <= PLANT_STEP_RHO. A 7-joint arm's wrist of 4e-4 kg m^2
-    behind 0.6 N m s of damping has rho ~ 1,500 /s: 8 RK4 substeps of a
-    10 ms period overflow there, 30 keep the map within 1e-6."""
+    that h rho <= PLANT_STEP_RHO. On ``random_arm.py 7 3`` (a wrist of
+    4e-4 kg m^2 behind 0.6 N m s) rho is about 3,700 /s at the design
+    poses: 8 RK4 substeps of a 10 ms period overflow there, and 68-74 keep
+    the state within 4e-3 of twice as many."""
     n = model.n
     x0 = np.concatenate([q, v])
     J = np.empty((2 * n, 2 * n))
