@@ -130,7 +130,6 @@ class ParameterEstimator(LeafSystem):
             self._unit[self._sl["tau_f"]] = u
             self._unit[self._sl["Yp_f"]] = np.repeat(u, m)
             self._unit[self._sl["Yr_f"]] = np.repeat(u, m)
-        if self._T is None:
             self._xs = self.DeclareContinuousState(BasicVector(self._x0))
         else:
             self._xs = self.DeclareDiscreteState(BasicVector(self._x0))

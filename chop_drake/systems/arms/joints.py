@@ -148,4 +148,3 @@ def joint_vector(value, n, what):
 
 __all__ = ["ArmLoadError", "actuated_joints", "add_arm", "arm_joints",
            "joint_damping", "joint_vector", "make_parser"]
-

@@ -182,9 +182,8 @@ class MultibodyModel(RobotModel):
             raise ArmLoadError(
                 f"friction has {self.friction.n} joints, the model {n}"
             )
-        lower, upper = torque_lower, torque_upper
-        self.torque_lower = joint_vector(lower, n, "torque lower bound")
-        self.torque_upper = joint_vector(upper, n, "torque upper bound")
+        self.torque_lower = joint_vector(torque_lower, n, "torque lower bound")
+        self.torque_upper = joint_vector(torque_upper, n, "torque upper bound")
         lo = self.joint_rows(plant.GetPositionLowerLimits())
         hi = self.joint_rows(plant.GetPositionUpperLimits())
         # Limits in delta coordinates: exact for T = I, else unbounded.
