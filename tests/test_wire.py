@@ -289,3 +289,89 @@ def test_a_station_behind_its_own_clock_still_takes_what_has_come():
     assert source[0] == "start" and set(source[1:]) == {"command"}
     assert station.record()["deadlines"]["missed"] == 0
     assert station.late_statuses > 0
+
+
+def test_the_handshake_takes_a_first_answer_later_than_a_period():
+    """A controller's first step can take longer than a period (compiling
+    or loading its kernels), and it answers each status once: the repeats
+    of t = 0 get no second answer. The station starts on that late first
+    answer instead of waiting for an on-time one that never comes."""
+    import time
+
+    from chop_drake.wire.station import SOURCES, StationOptions, StationProcess
+
+    config = load_config(data=SCORBOT_ZOH + "parameter_change: null\n")
+    config.duration = 0.1
+    station = StationProcess(config, protocol_for(config), StationOptions(
+        url="memq://", realtime_rate=0.0, timing="lockstep", wait=1.0))
+    answered = set()
+
+    def script(k):
+        if k in answered:
+            return None  # a repeat: answered already
+        answered.add(k)
+        if k == 0:
+            time.sleep(0.015)  # 1.5 periods
+        return [0.1, 0.2, -0.1]
+
+    _FakeController(station, script)
+    log = SampleLog()
+    station.run(log)
+    assert station.status == "ok", station.reason
+    source = [SOURCES[int(s)] for s in log.arrays()["source"]]
+    assert source == ["command"] * 10
+
+
+def _cubic_motion(k):
+    """Sample k of a motion cubic in time (q, v): what the bridge across
+    a gap reproduces exactly."""
+    t = 0.01 * k
+    a = np.array([0.02, -0.03, 0.04])
+    q = np.array([0.0, 0.5, -0.5]) + a * t + 3 * a * t**2 - 5 * a * t**3
+    v = a + 6 * a * t - 15 * a * t**2
+    return q, v
+
+
+def test_hermite_bridge_is_exact_for_a_cubic_and_meets_both_ends():
+    from chop_drake.wire.gap_bridge import hermite_bridge
+
+    x = [np.concatenate(_cubic_motion(k)) for k in range(8)]
+    for j in range(3, 7):
+        np.testing.assert_allclose(
+            hermite_bridge(x[2], x[7], 3, 0.05, 0.01 * (j - 2)), x[j],
+            rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(hermite_bridge(x[2], x[7], 3, 0.05, 0.0),
+                                  x[2])
+    with pytest.raises(ValueError, match="a gap of 0.0 s"):
+        hermite_bridge(x[2], x[7], 3, 0.0, 0.0)
+
+
+def test_serve_steps_through_a_gap_as_if_the_statuses_had_come():
+    """Statuses 150 and 151 lost, with the delay compensated (the block
+    remembers its commands): serve, fed the closed loop's own states from
+    the single-process run, steps its controller through the gap on the
+    bridged states, and its commands after the gap stay within 1e-4 N m
+    of a serve that got every status (1.2e-5 measured). Crossing the gap
+    on a status it did not get is off by 0.07 N m, which made a 2.8e-4
+    rad transient on the arm."""
+    from chop_drake.simulation import simulate
+
+    text = ("variant: zoh\nduration: 1.7\nparameter_change: null\n"
+            "hardware: {delay_samples: 1, delay_compensation: true}\n")
+    log = simulate(load_config(data=text)).log
+    assert np.allclose(log["t"][:171], 0.01 * np.arange(171), atol=1e-12)
+    config = load_config(data=text)
+    full, full_driver = _serve(config)
+    gap, gap_driver = _serve(config)
+    for k in range(160):
+        status = log["delta"][k], log["psi"][k]
+        full_driver.status(k, *status)
+        if k not in (150, 151):
+            gap_driver.status(k, *status)
+    assert gap.counts["gaps"] == 1 and gap.counts["skipped_samples"] == 2
+    sent = {round(u / 10000): tau for u, tau in gap_driver.commands}
+    assert len(sent) == 158 and 150 not in sent and 151 not in sent
+    after = np.array([tau for u, tau in full_driver.commands
+                      if round(u / 10000) >= 152])
+    np.testing.assert_allclose(
+        [sent[k] for k in range(152, 160)], after, rtol=0, atol=1e-4)

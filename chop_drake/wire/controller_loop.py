@@ -17,7 +17,10 @@ and the pending sample update is then stored. A status older than the
 last one answered is dropped (``out_of_order``), and so is a repeat of
 it (``duplicates``: its command was sent); statuses that
 arrive together are answered for the newest (``superseded``); a gap in
-the indices is crossed with the last status held (``gaps``).
+the indices (``gaps``) is crossed by stepping the controller through the
+missing samples with the states interpolated between the statuses on its
+two sides (:mod:`~chop_drake.wire.gap_bridge`; a ``PortSwitch`` in front
+of the block selects them), no command sent for them.
 """
 
 import dataclasses
@@ -28,12 +31,13 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Multiplexer
+from pydrake.systems.primitives import Multiplexer, PortSwitch
 
 from chop_drake.configuration import ConfigError
 from chop_drake.diagram import add_choc_controller
 from chop_drake.systems.arms.registry import make_model
 from chop_drake.systems.reference import make_reference_source
+from chop_drake.wire.gap_bridge import hermite_bridge
 from chop_drake.wire.protocol import NEVER, message_utime
 from chop_drake.wire.records import latency_stats
 
@@ -53,6 +57,9 @@ class ControllerLoop:
     publisher: object
     ports: dict  # name -> (system, output port) logged per sample
     model: object
+    # The switch in front of the block: its status and bridge inputs
+    # (the bridge and the selector exported as the diagram's inputs).
+    switch: object
 
 
 def build_controller_loop(config, protocol, lcm):
@@ -72,6 +79,11 @@ def build_controller_loop(config, protocol, lcm):
     state = builder.AddNamedSystem("estimated_state", Multiplexer([n, n]))
     builder.Connect(q, state.get_input_port(0))
     builder.Connect(v, state.get_input_port(1))
+    switch = builder.AddNamedSystem("status_or_bridge", PortSwitch(2 * n))
+    builder.Connect(state.get_output_port(0),
+                    switch.DeclareInputPort("status"))
+    builder.ExportInput(switch.DeclareInputPort("bridge"), "bridge")
+    builder.ExportInput(switch.get_port_selector_input_port(), "selector")
     traj = builder.AddNamedSystem("trajectory", make_reference_source(
         config.trajectory, model, config.duration))
     reference = {name: traj.GetOutputPort(name) for name in (
@@ -80,7 +92,7 @@ def build_controller_loop(config, protocol, lcm):
     # driver applies each command at its next tick): the command leaves
     # as computed.
     ctrl = add_choc_controller(
-        builder, config, model, state.get_output_port(0), reference,
+        builder, config, model, switch.get_output_port(), reference,
         feedthrough=True,
         transport_delay=(config.variant == "zoh"
                          and config.hardware.delay_samples == 1))
@@ -101,23 +113,31 @@ def build_controller_loop(config, protocol, lcm):
              "tau_cmd": (block, block.GetOutputPort("command")),
              "tau": (block, block.GetOutputPort("actuation")),
              "weights": (block, block.GetOutputPort("weights"))}
-    return ControllerLoop(diagram=diagram, simulator=Simulator(diagram),
-                          publisher=publisher, ports=ports, model=model)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.GetInputPort("bridge").FixValue(context, np.zeros(2 * n))
+    diagram.GetInputPort("selector").FixValue(
+        context, switch.GetInputPort("status").get_index())
+    return ControllerLoop(diagram=diagram, simulator=simulator,
+                          publisher=publisher, ports=ports, model=model,
+                          switch=switch)
 
 
 class StatusArrivals:
-    """The utime and arrival time of each status (an LCM handler beside
-    the subscriber system's)."""
+    """The utime, arrival time and bytes of each status (an LCM handler
+    beside the subscriber system's)."""
 
     def __init__(self, lcm, channel):
         self.pending = []
         lcm.Subscribe(channel, self._on_message)
 
     def _on_message(self, data):
-        self.pending.append((message_utime(data), time.perf_counter()))
+        self.pending.append((message_utime(data), time.perf_counter(),
+                             data))
 
     def take(self):
-        """The newest (utime, arrival) and how many came with it."""
+        """The newest (utime, arrival, data) and how many came with
+        it."""
         newest = self.pending[-1]
         count = len(self.pending)
         self.pending.clear()
@@ -162,6 +182,7 @@ class ControllerProcess:
         self.status, self.reason = "ok", ""
         self.t_last = None
         self._k = None
+        self._x = None  # the state [q; v] of the status answered last
         self._contexts = {}
 
     def _context_of(self, system):
@@ -185,7 +206,7 @@ class ControllerProcess:
 
     def answer(self, log):
         """Answers the newest pending status; returns its time t_k."""
-        (utime, arrival), count = self.arrivals.take()
+        (utime, arrival, data), count = self.arrivals.take()
         start = time.perf_counter()
         c = self.counts
         c["received"] += count
@@ -218,6 +239,7 @@ class ControllerProcess:
             if k > self._k + 1:
                 c["gaps"] += 1
                 c["skipped_samples"] += k - self._k - 1
+                self._bridge(k, data)
             sim.AdvanceTo(k * period)
         advanced = time.perf_counter()
         if not self._finite(k * period):
@@ -244,6 +266,31 @@ class ControllerProcess:
             self.phases[name].append(value)
         return self.t_last
 
+    def _bridge(self, k, data):
+        """Steps the controller through the samples between the last one
+        answered and k, on the states bridged between their statuses (a
+        far side that is not finite, or not this arm's, is left to the
+        checks of sample k)."""
+        try:
+            x1 = self.protocol.decode_state(data)
+        except (ValueError, IndexError):
+            return
+        if not np.isfinite(x1).all():
+            return
+        sim, period, k0 = self.loop.simulator, self.protocol.period, self._k
+        diagram, context = self.loop.diagram, sim.get_mutable_context()
+        bridge = diagram.GetInputPort("bridge")
+        selector = diagram.GetInputPort("selector")
+        switch = self.loop.switch
+        selector.FixValue(context, switch.GetInputPort("bridge").get_index())
+        for j in range(k0 + 1, k):
+            bridge.FixValue(context, hermite_bridge(
+                self._x, x1, self.protocol.n, (k - k0) * period,
+                (j - k0) * period))
+            sim.AdvanceTo(j * period)
+            sim.AdvancePendingEvents()
+        selector.FixValue(context, switch.GetInputPort("status").get_index())
+
     def _finite(self, t):
         """Whether the status is finite and within the velocity limit, and
         the torque computed from it finite (else the loop stops, the
@@ -254,6 +301,7 @@ class ControllerProcess:
         if not np.isfinite(x).all():
             return self._stop("bad_status", f"the status at t = {t:.4f} s "
                               f"is not finite; no command sent")
+        self._x = np.array(x)
         if limit is not None and np.abs(x[n:]).max() > limit:
             j = int(np.argmax(np.abs(x[n:])))
             return self._stop("velocity_limit", (

@@ -20,6 +20,7 @@ command that is on time from a late one.
 import dataclasses
 import struct
 
+import numpy as np
 from drake import (
     lcmt_iiwa_command,
     lcmt_iiwa_status,
@@ -114,6 +115,20 @@ class ArmProtocol:
         elif m.num_torques != self.n:
             raise ValueError(f"{m.num_torques} torques, expected {self.n}")
         return int(m.utime), list(m.joint_torque)
+
+    def decode_state(self, data):
+        """The [q; v] of a status's bytes, as the status receiver reads
+        them (position measured; velocity estimated on the iiwa's
+        message)."""
+        m = self.status_type.decode(data)
+        if self.kind == "panda":
+            q, v = m.joint_position, m.joint_velocity
+        else:
+            q, v = m.joint_position_measured, m.joint_velocity_estimated
+        if len(q) != self.n or len(v) != self.n:
+            raise ValueError(f"{len(q)} positions and {len(v)} velocities, "
+                             f"expected {self.n}")
+        return np.array([*q, *v], dtype=float)
 
 
 def message_utime(data):

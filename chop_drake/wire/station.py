@@ -174,24 +174,30 @@ class StationProcess:
                     self.round_trips.append(arrival - sent)
         self.inbox.clear()
 
-    def _wait_for_command(self, k, t_pub, until):
+    def _wait_for_command(self, k, t_pub, until, due=None):
         while not self.gate.has_current():
             left = until - time.perf_counter()
             if left <= 0:
                 return False
             self._handle(left)
-            self._collect(k, t_pub)
+            self._collect(k, t_pub, due)
         return True
 
     def handshake(self, stop):
         """Publishes the status of t = 0 every period until a command
-        answers it; False after ``options.wait`` s or ``stop()``."""
+        answers it; False after ``options.wait`` s or ``stop()``.
+
+        The answer counts whenever it comes: no tick has run yet, and a
+        controller answers each status once (its first step may compile
+        or load kernels past a period; the repeats of t = 0 it has
+        answered get no second answer)."""
         end = time.perf_counter() + self.options.wait
         zero = np.zeros(self.handles.n)
         while time.perf_counter() < end and not stop():
             t_pub, _ = self._publish_status(0, zero)
             self._t_pub0 = t_pub
-            if self._wait_for_command(0, t_pub, t_pub + self.protocol.period):
+            if self._wait_for_command(0, t_pub, t_pub + self.protocol.period,
+                                      due=np.inf):
                 return True
         return False
 
