@@ -5,7 +5,9 @@ against a hand computation of the friction, the defaults per variant,
 then the closed loop it was made for: the Scorbot at zoh whose load (and
 with it its friction) falls to a quarter, where the measured-velocity
 compensation feeds the model's excess friction back as negative damping
-and the wrist runs away."""
+and the wrist runs away. Last, the sampled default's width per arm: 0.05
+rad/s narrowed by the largest damping per sample r = d T / m of the arm's
+joints (``controllers/sampled/friction_band.py``), by hand."""
 
 import math
 
@@ -16,6 +18,11 @@ import chop_drake
 from chop_drake.configuration import load_config
 from chop_drake.controllers.choc import kernels as kn
 from chop_drake.controllers.choc.config import ChocConfig, preset
+from chop_drake.controllers.choc.sizing import SAMPLED_FRICTION_BAND
+from chop_drake.controllers.sampled.friction_band import (
+    damping_per_sample,
+    sampled_friction_band,
+)
 from chop_drake.simulation import simulate
 from chop_drake.systems.arms.registry import make_model
 
@@ -153,3 +160,73 @@ def test_a_float32_step_keeps_its_command_inside_the_bounds():
     assert np.all(hi + star_hi <= 0.9) and np.all(hi - 0.75 < 1e-7)
     law.c.tau_a_band = "paper"
     assert step_band(-0.72, 0.79, -0.8, 0.9, law) == (-0.72, 0.79)
+
+
+class _TwoJoints:
+    """A light joint behind a strong damper (a random arm's wrist: m =
+    4e-4 kg m^2, d = 1 N m s) and a heavy, lightly damped one, both with
+    Coulomb friction (flat at the analysis velocity, 20 eps)."""
+
+    n, name = 2, "two joints"
+
+    class friction:
+        epsilon = 0.02
+        # rows b, a, c (viscous, Coulomb mean, Coulomb asymmetry)
+        coeffs = np.array([[1.0, 0.01], [0.3, 0.2], [0.05, 0.0]])
+
+    def mass_matrix(self, q):
+        return np.array([[4.0e-4, 1.0e-5], [1.0e-5, 0.1]])
+
+
+def test_the_damping_per_sample_and_the_band_by_hand():
+    model = _TwoJoints()
+    r = damping_per_sample(model, np.zeros(2), 0.01)
+    # d T / m with the viscous d (the Coulomb term's slope is ~1e-17 at
+    # 20 eps): 1 * 0.01 / 4e-4 and 0.01 * 0.01 / 0.1.
+    np.testing.assert_allclose(r, [25.0, 1.0e-3], rtol=1e-12)
+    band = sampled_friction_band(model, np.zeros(2), 0.01)
+    assert band == pytest.approx(SAMPLED_FRICTION_BAND / 25.0, rel=1e-12)
+    # Ten times faster sampling: r = 2.5, the band 0.02.
+    assert sampled_friction_band(model, np.zeros(2), 0.001) == pytest.approx(
+        0.02, rel=1e-12)
+    # No joint's damping acts within a sample (r <= 1): the band itself.
+    assert sampled_friction_band(model, np.zeros(2), 1e-4) == (
+        SAMPLED_FRICTION_BAND)
+
+
+def test_a_pose_where_the_inertia_is_not_finite_is_an_error():
+    class Bad(_TwoJoints):
+        def mass_matrix(self, q):
+            return np.full((2, 2), np.nan)
+
+    with pytest.raises(ValueError, match="damping per sample of two joints"):
+        sampled_friction_band(Bad(), np.zeros(2), 0.01)
+
+
+@pytest.mark.parametrize("text,band", [
+    ("variant: zoh\nchoc: {friction_band: 0.02}\n", 0.02),  # the user's
+    ("robot: {name: planar2}\nvariant: zoh\n", SAMPLED_FRICTION_BAND),
+    ("robot: {name: puma560}\nvariant: zoh\n", SAMPLED_FRICTION_BAND),
+    ("robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n",
+     SAMPLED_FRICTION_BAND),
+], ids=["set", "planar2-zoh", "puma560-zoh", "panda-1ms"])
+def test_the_loader_fills_the_band_per_arm(text, band):
+    assert load_config(data=text).choc.friction_band == band
+
+
+def test_the_panda_at_10_ms_narrows_it_and_the_block_agrees():
+    """The Panda's joint 7 (its sigmoid friction's slope behind the
+    lightest link) has r = 1.15 at 10 ms: the band is 0.05 / 1.15, in the
+    loader and in a ChocController built at the same pose."""
+    config = load_config(data="robot: {name: panda}\nvariant: zoh\n")
+    band = config.choc.friction_band
+    model = make_model(config.robot)
+    q0 = np.asarray(config.plant.initial_state[:7])
+    r = damping_per_sample(model, q0, 0.01).max()
+    assert 1.0 < r < 1.3
+    assert band == pytest.approx(SAMPLED_FRICTION_BAND / r, rel=1e-12)
+    block = chop_drake.ChocController(
+        model, torque_lower=model.torque_lower,
+        torque_upper=model.torque_upper, sample_period=0.01,
+        options=ChocConfig(sampled_design="hold"), design_pose=q0)
+    assert block.options.friction_band == band

@@ -20,7 +20,9 @@ what ran:
   joint (0.02 N*m on the Scorbot);
 - ``robot.model``, ``plant.model``, ``plant.coulomb_epsilon``: the arm's;
 - ``adaptation.dead_zone``: 0 continuous, 0.02 in zoh;
-- ``choc.friction_band``: inf continuous, 0.05 rad/s in zoh.
+- ``choc.friction_band``: inf continuous; in zoh 0.05 rad/s, narrowed
+  on an arm with a joint whose damping acts within a sample, at the start
+  (:func:`chop_drake.controllers.sampled.friction_band.sampled_friction_band`).
 """
 
 import copy
@@ -32,7 +34,14 @@ from chop_drake.configuration.scenario_checks import (
 )
 from chop_drake.configuration.schema import ConfigError
 from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
-from chop_drake.controllers.choc.sizing import complete_options, widen
+from chop_drake.controllers.choc.sizing import (
+    SAMPLED_FRICTION_BAND,
+    complete_options,
+    widen,
+)
+from chop_drake.controllers.sampled.friction_band import (
+    sampled_friction_band,
+)
 from chop_drake.systems.arms.registry import (
     arm_spec,
     is_scorbot,
@@ -105,9 +114,22 @@ def complete(config):
         t.phase = [0.0] * len(t.center)
     if c.plant.initial_state is None:
         c.plant.initial_state = _initial_state(c, model)
+    if c.variant == "zoh" and c.choc.friction_band is None:
+        model = make_model(robot, spec=spec) if model is None else model
+        c.choc.friction_band = _friction_band(c, model)
     if c.adaptation.dead_zone is None:
         c.adaptation.dead_zone = ZOH_DEAD_ZONE if c.variant == "zoh" else 0.0
     return c
+
+
+def _friction_band(config, model):
+    """The zoh CHOC's friction band at the start (a start that is not
+    this arm's, or not finite, is left to the validation: 0.05)."""
+    q0 = np.asarray(config.plant.initial_state, dtype=float)[:model.n]
+    try:
+        return sampled_friction_band(model, q0, config.sample_period)
+    except (ValueError, TypeError, IndexError):
+        return SAMPLED_FRICTION_BAND
 
 
 def _initial_state(config, model):

@@ -48,6 +48,9 @@ from chop_drake.controllers.sampled.design import (
     design_poses as pick_design_poses,
 )
 from chop_drake.controllers.sampled.discrete import DiscreteChoc
+from chop_drake.controllers.sampled.friction_band import (
+    sampled_friction_band,
+)
 from chop_drake.controllers.sampled.step import StepHardware
 from chop_drake.controllers.sampled.tuning import tune_theta
 from chop_drake.systems.arms.scorbot import ScorbotModel
@@ -100,7 +103,9 @@ class ChocController(ControllerPortsMixin, Diagram):
             none besides the joint damping).
         options: a ChocConfig (None: ``ChocConfig()``, the repaired CHOC;
             ``choc_config.preset("paper")`` for the printed algorithm).
-            Its nulls are sized from the arm (``choc_sizing``).
+            Its nulls are sized from the arm (``choc_sizing``; a sampled
+            CHOC's ``friction_band`` at ``design_pose``, by
+            ``sampled.friction_band``).
         sample_period: None for the continuous CHOC (or the plant's time
             step if the plant is discrete), T > 0 for the sampled one.
         adaptation: None, or an AdaptationConfig (the adaptive CHOC).
@@ -148,6 +153,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         q0 = np.asarray(_default_pose(model) if design_pose is None
                         else design_pose, dtype=float)
         qc = q0 if critic_pose is None else np.asarray(critic_pose, float)
+        if period and opts.friction_band is None:
+            opts.friction_band = sampled_friction_band(model, q0, period)
         lo, hi = tau_a_band(lower, upper, opts.nu1, opts.nu2, opts.tau_a_band)
         limits = (lo, hi, lower, upper)
         law = _law(model, opts, q0, qc, period, hw, limits, sampled_design,

@@ -146,9 +146,11 @@ class ChocConfig:
     # exceeds the arm's (a lighter load: the friction scales with it)
     # otherwise feeds the excess back as negative damping, which the
     # sampled loop's bounded tau* cannot hold (the Scorbot's wrist ran away
-    # at 5 rad/s after the load fell to x0.25 at zoh). null: 0.05 in the
-    # sampled (zoh) CHOC, .inf continuous (the H-infinity results'
-    # feedforward).
+    # at 5 rad/s after the load fell to x0.25 at zoh). null: .inf
+    # continuous (the H-infinity results' feedforward); in the sampled
+    # (zoh) CHOC 0.05 / max(1, r), r the largest d T / H_jj over the joints
+    # at the design pose (d the friction's slope: a joint whose damping
+    # acts within a sample; chop_drake.controllers.sampled.friction_band).
     friction_band: typing.Optional[float] = None
     # Learning law: "paper" (eq 39, normalized gradient with the
     # concurrent-learning stack) | "gauss_newton" (eq 39's residual,

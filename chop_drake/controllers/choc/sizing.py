@@ -11,8 +11,12 @@ block and a YAML file that names only the robot run the same law.
   (the paper's one nu for both), the paper's -0.1, 0.15 rad/s elsewhere;
 - one-number gains (K1..K4, nu) widened to n entries, theta and R to 2n;
 - ``stack_size``: nw = n (2n + 1), the rank condition of eq 39;
-- ``friction_band``: SAMPLED_FRICTION_BAND (0.05 rad/s) for a sampled
-  CHOC, inf (the measured velocity, eq 10 as printed) continuous.
+- ``friction_band``: inf (the measured velocity, eq 10 as printed)
+  continuous; a sampled CHOC's stays null here, for the arm's model at the
+  design pose
+  (:func:`~chop_drake.controllers.sampled.friction_band.sampled_friction_band`:
+  SAMPLED_FRICTION_BAND, 0.05 rad/s, narrowed where a joint's damping
+  acts within a sample), which the loader and the block fill.
 
 R and rho stay null: :class:`~chop_drake.controllers.choc.law.ChocLaw`
 resolves them (Bryson's rule on the bounds of mu; 2 gamma* at the design
@@ -72,8 +76,8 @@ def complete_options(options, n, chi1, chi2, scorbot=False,
     c.theta = widen(c.theta, 2 * n)
     if c.stack_size is None:
         c.stack_size = num_weights(n)
-    if c.friction_band is None:
-        c.friction_band = SAMPLED_FRICTION_BAND if sampled else float("inf")
+    if c.friction_band is None and not sampled:
+        c.friction_band = float("inf")
     if c.loop_rate_poses is None:
         c.loop_rate_poses = loop_rate_poses(c.max_loop_rate, sample_period)
     return c

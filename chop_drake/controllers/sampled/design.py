@@ -108,13 +108,21 @@ def observer_gains(T, bandwidth, inertia=None, damping=None):
     return out
 
 
-def design_observer_gains(model, q, T, bandwidth):
-    """:func:`observer_gains` for ``model`` at pose q: m = diag H(q), d =
-    the friction slope outside the Coulomb band (the viscous part)."""
+def inertia_and_damping(model, q):
+    """(m, d) per joint of ``model`` at pose q: m = diag H(q), d = the
+    friction slope outside the Coulomb band (the viscous part, and the
+    sigmoid's slope there) at :func:`analysis_velocity`."""
     d = np.empty(model.n)
     sk.friction_slope(analysis_velocity(model), model.friction.coeffs,
                       float(model.friction.epsilon), d)
-    return observer_gains(T, bandwidth, np.diag(model.mass_matrix(q)), d)
+    return np.diag(model.mass_matrix(q)), d
+
+
+def design_observer_gains(model, q, T, bandwidth):
+    """:func:`observer_gains` for ``model`` at pose q (m, d from
+    :func:`inertia_and_damping`)."""
+    m, d = inertia_and_damping(model, q)
+    return observer_gains(T, bandwidth, m, d)
 
 
 def _dynamic_entries(ctrl):
