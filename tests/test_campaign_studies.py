@@ -1,12 +1,11 @@
 """The studies ported to the campaign engine give the numbers of a direct
 ``simulate`` of the same configs (as the serial loops did)."""
 
-import dataclasses
 from pathlib import Path
 
 import pytest
 
-from chop_drake.configuration import load_config, with_variant
+from chop_drake.configuration import load_config
 from chop_drake.simulation import simulate
 from chop_drake.studies.campaign.spec import load_spec
 
@@ -33,14 +32,14 @@ def test_faults_on_the_engine_match_direct_runs(tmp_path):
 def test_sweep_on_the_engine_matches_direct_runs():
     from chop_drake.studies.sweep import UNSTABLE_RAD, run_sweep
 
-    base = load_config(data="variant: zoh\nduration: 2.0\n"
-                       "windows: [[0.5, 1.0], [1.0, 2.0]]")
-    rows = run_sweep([10, 20], config=base, quiet=True, workers=1)
+    doc = "variant: zoh\nduration: 2.0\nwindows: [[0.5, 1.0], [1.0, 2.0]]\n"
+    rows = run_sweep([10, 20], config=load_config(data=doc), quiet=True,
+                     workers=1)
     assert [r["period_ms"] for r in rows] == [10, 20]
     for row, ms in zip(rows, (10, 20), strict=True):
-        config = dataclasses.replace(with_variant(base, "zoh"),
-                                     sample_period=ms / 1000.0)
-        r = simulate(config)
+        # The document with that sample_period (the Scorbot's friction
+        # band narrows at 20 ms: sampled_at follows the loader).
+        r = simulate(load_config(data=doc + f"sample_period: {ms / 1000}\n"))
         errs = [max(w["max_abs_joint_error_rad"])
                 for w in r.metrics["windows"]]
         assert row["window_max_joint_error_rad"] == errs

@@ -19,6 +19,10 @@ from hypothesis import strategies as st
 
 from chop_drake.cli import main
 from chop_drake.configuration import ConfigError, load_config
+from chop_drake.controllers.sampled.friction_band import (
+    sampled_friction_band,
+)
+from chop_drake.systems.arms.registry import make_model
 from chop_drake.systems.hardware import ActuatorFaultConfig, hardware_preset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,10 +63,11 @@ def _flat(value, path=()):
 # The Scorbot's defaults that follow another field, as documented
 # (schema.py DEFAULT_ACCURACY, configuration/defaults.py): the integrator
 # accuracy, adaptation.dead_zone and choc.friction_band follow the variant
-# (friction_band: .inf in the paper preset).
+# (friction_band: .inf in the paper preset; in zoh 0.05, or with
+# friction_band_per_arm the arm's band at the start for its sample period:
+# test_friction_band checks that rule by hand).
 ACCURACY = {"continuous": 1e-4, "zoh": 1e-3}
 DEAD_ZONE = {"continuous": 0.0, "zoh": 0.02}
-FRICTION_BAND = {"continuous": math.inf, "zoh": 0.05}
 
 
 def _documented_default(path, config, empty):
@@ -74,8 +79,14 @@ def _documented_default(path, config, empty):
     if path == ("adaptation", "dead_zone"):
         return DEAD_ZONE[config.variant]
     if path == ("choc", "friction_band"):
-        return (math.inf if config.choc.preset == "paper"
-                else FRICTION_BAND[config.variant])
+        if config.choc.preset == "paper" or config.variant != "zoh":
+            return math.inf
+        if not config.choc.friction_band_per_arm:
+            return 0.05
+        model = make_model(config.robot)
+        return sampled_friction_band(
+            model, config.plant.initial_state[:model.n],
+            config.sample_period)
     if path == ("choc", "loop_rate_poses"):
         # Along the reference where the limited loop (max_loop_rate) is
         # already beyond the sample period: 250 rad/s * T >= 1.
@@ -420,6 +431,10 @@ def valid_documents(draw):
     "learning": False, "K1": [2.0], "K2": 20, "recenter": "false"},
     "disturbance": {"kind": "sine", "amplitude": 0.01},
     "actuator_fault": {"joint": 1}, "parameter_change": None})
+# The Scorbot at 20 ms: its joint 3's damping acts within a sample (r =
+# 1.73), so the per-arm zoh friction band narrows to 0.029.
+@example(doc={"chi1": None, "chi2": None, "sample_period": 0.02,
+              "variant": "zoh", "choc": {"friction_band_per_arm": True}})
 def test_documents_of_valid_values_become_their_config(doc):
     """Documents of valid values (none breaks a rule that ties two
     fields): each loads, and is what it says, its defaults filled as

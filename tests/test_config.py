@@ -691,3 +691,29 @@ def test_with_variant_moves_the_default_accuracy_only():
     with_variant(base, "zoh")
     assert base.simulator.accuracy == DEFAULT_ACCURACY["continuous"]
     assert math.isfinite(base.simulator.accuracy)
+
+
+@pytest.mark.parametrize("doc", [
+    "", "variant: zoh\n", "choc: {preset: paper}\n",
+    "variant: zoh\nchoc: {friction_band: 0.02, loop_rate_poses: start}\n",
+    "choc: {friction_band_per_arm: true}\n",
+    "adaptation: {kind: concurrent_learning}\n",
+    "robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n",
+], ids=["continuous", "zoh", "paper", "set", "per-arm", "adaptive",
+        "panda-1ms"])
+@pytest.mark.parametrize("period", [0.001, 0.02])
+def test_sampled_at_is_what_the_loader_makes_of_the_document(doc, period):
+    """A complete config re-sampled (the sweep's route) equals the loader's
+    reading of its document with variant: zoh and that sample_period:
+    the defaults that follow the period (the friction band, the loop-rate
+    poses) move with it, a value set on purpose stays."""
+    from chop_drake.configuration import sampled_at
+
+    base = load_config(data=doc)
+    lines = [x for x in doc.splitlines()
+             if not x.startswith(("variant", "sample_period"))]
+    again = load_config(data="\n".join(
+        lines + ["variant: zoh", f"sample_period: {period}"]) + "\n")
+    from pydrake.common.yaml import yaml_dump_typed
+
+    assert yaml_dump_typed(sampled_at(base, period)) == yaml_dump_typed(again)

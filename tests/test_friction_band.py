@@ -5,9 +5,10 @@ against a hand computation of the friction, the defaults per variant,
 then the closed loop it was made for: the Scorbot at zoh whose load (and
 with it its friction) falls to a quarter, where the measured-velocity
 compensation feeds the model's excess friction back as negative damping
-and the wrist runs away. Last, the sampled default's width per arm: 0.05
+and the wrist runs away. Last, the sampled band's width per arm: 0.05
 rad/s narrowed by the largest damping per sample r = d T / m of the arm's
-joints (``controllers/sampled/friction_band.py``), by hand."""
+joints with ``choc.friction_band_per_arm`` (``controllers/sampled/
+friction_band.py``), by hand."""
 
 import math
 
@@ -203,22 +204,45 @@ def test_a_pose_where_the_inertia_is_not_finite_is_an_error():
         sampled_friction_band(Bad(), np.zeros(2), 0.01)
 
 
+PER_ARM = "choc: {friction_band_per_arm: true}\n"
+
+
 @pytest.mark.parametrize("text,band", [
-    ("variant: zoh\nchoc: {friction_band: 0.02}\n", 0.02),  # the user's
-    ("robot: {name: planar2}\nvariant: zoh\n", SAMPLED_FRICTION_BAND),
-    ("robot: {name: puma560}\nvariant: zoh\n", SAMPLED_FRICTION_BAND),
-    ("robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n",
+    ("variant: zoh\nchoc: {friction_band: 0.02, friction_band_per_arm: "
+     "true}\n", 0.02),  # the user's
+    ("robot: {name: planar2}\nvariant: zoh\n" + PER_ARM,
      SAMPLED_FRICTION_BAND),
-], ids=["set", "planar2-zoh", "puma560-zoh", "panda-1ms"])
+    ("robot: {name: puma560}\nvariant: zoh\n" + PER_ARM,
+     SAMPLED_FRICTION_BAND),
+    ("robot: {name: panda}\nvariant: zoh\nsample_period: 0.001\n" + PER_ARM,
+     SAMPLED_FRICTION_BAND),
+    # Off (the default): 0.05 where the rule would narrow it.
+    ("robot: {name: panda}\nvariant: zoh\n", SAMPLED_FRICTION_BAND),
+    ("variant: zoh\nsample_period: 0.05\n", SAMPLED_FRICTION_BAND),
+], ids=["set", "planar2-zoh", "puma560-zoh", "panda-1ms", "off-panda",
+        "off-scorbot-50ms"])
 def test_the_loader_fills_the_band_per_arm(text, band):
     assert load_config(data=text).choc.friction_band == band
+
+
+def test_the_scorbot_at_20_ms_narrows_it():
+    """The Scorbot's joint 3 has r = 0.87 at 10 ms, so 1.73 at 20 ms: the
+    band is 0.05 / 1.73 there."""
+    config = load_config(data="variant: zoh\nsample_period: 0.02\n"
+                         + PER_ARM)
+    model = make_model(config.robot)
+    r = damping_per_sample(model, config.plant.initial_state[:3], 0.02)
+    assert 1.6 < r.max() < 1.8 and np.argmax(r) == 2
+    assert config.choc.friction_band == pytest.approx(
+        SAMPLED_FRICTION_BAND / r.max(), rel=1e-12)
 
 
 def test_the_panda_at_10_ms_narrows_it_and_the_block_agrees():
     """The Panda's joint 7 (its sigmoid friction's slope behind the
     lightest link) has r = 1.15 at 10 ms: the band is 0.05 / 1.15, in the
     loader and in a ChocController built at the same pose."""
-    config = load_config(data="robot: {name: panda}\nvariant: zoh\n")
+    config = load_config(data="robot: {name: panda}\nvariant: zoh\n"
+                         + PER_ARM)
     band = config.choc.friction_band
     model = make_model(config.robot)
     q0 = np.asarray(config.plant.initial_state[:7])
@@ -228,5 +252,11 @@ def test_the_panda_at_10_ms_narrows_it_and_the_block_agrees():
     block = chop_drake.ChocController(
         model, torque_lower=model.torque_lower,
         torque_upper=model.torque_upper, sample_period=0.01,
-        options=ChocConfig(sampled_design="hold"), design_pose=q0)
+        options=ChocConfig(sampled_design="hold",
+                           friction_band_per_arm=True), design_pose=q0)
     assert block.options.friction_band == band
+    default = chop_drake.ChocController(
+        model, torque_lower=model.torque_lower,
+        torque_upper=model.torque_upper, sample_period=0.01,
+        options=ChocConfig(sampled_design="hold"), design_pose=q0)
+    assert default.options.friction_band == SAMPLED_FRICTION_BAND

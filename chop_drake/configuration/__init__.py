@@ -1,6 +1,7 @@
 """The configuration: the :class:`Config` dataclasses (``schema``), their
 checks (``validation``) and the YAML loader (``loader``)."""
 
+from chop_drake.configuration.defaults import sampled_at
 from chop_drake.configuration.loader import load_config
 from chop_drake.configuration.schema import (
     DEFAULT_ACCURACY,
@@ -23,6 +24,7 @@ __all__ = [
     "PlantConfig",
     "TrajectoryConfig",
     "load_config",
+    "sampled_at",
     "validate_config",
     "with_variant",
 ]

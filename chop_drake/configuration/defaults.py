@@ -20,8 +20,8 @@ what ran:
   joint (0.02 N*m on the Scorbot);
 - ``robot.model``, ``plant.model``, ``plant.coulomb_epsilon``: the arm's;
 - ``adaptation.dead_zone``: 0 continuous, 0.02 in zoh;
-- ``choc.friction_band``: inf continuous; in zoh 0.05 rad/s, narrowed
-  on an arm with a joint whose damping acts within a sample, at the start
+- ``choc.friction_band``: inf continuous; 0.05 rad/s in zoh, or with
+  ``choc.friction_band_per_arm`` the arm's at the start
   (:func:`chop_drake.controllers.sampled.friction_band.sampled_friction_band`).
 """
 
@@ -32,11 +32,12 @@ import numpy as np
 from chop_drake.configuration.scenario_checks import (
     validate_trajectory_fields,
 )
-from chop_drake.configuration.schema import ConfigError
+from chop_drake.configuration.schema import ConfigError, with_variant
 from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
 from chop_drake.controllers.choc.sizing import (
     SAMPLED_FRICTION_BAND,
     complete_options,
+    loop_rate_poses,
     widen,
 )
 from chop_drake.controllers.sampled.friction_band import (
@@ -115,16 +116,45 @@ def complete(config):
     if c.plant.initial_state is None:
         c.plant.initial_state = _initial_state(c, model)
     if c.variant == "zoh" and c.choc.friction_band is None:
-        model = make_model(robot, spec=spec) if model is None else model
+        if model is None and c.choc.friction_band_per_arm:
+            model = make_model(robot, spec=spec)
         c.choc.friction_band = _friction_band(c, model)
     if c.adaptation.dead_zone is None:
         c.adaptation.dead_zone = ZOH_DEAD_ZONE if c.variant == "zoh" else 0.0
     return c
 
 
+def sampled_at(config, period):
+    """``config`` (complete) as the zoh CHOC sampled every ``period`` s:
+    what the loader makes of its document with ``variant: zoh`` and
+    ``sample_period: period``. The defaults that follow the variant or the
+    period (the integrator accuracy, ``adaptation.dead_zone``,
+    ``choc.loop_rate_poses``, ``choc.friction_band``) move to the new ones
+    where they held the old ones; a value set to another is kept."""
+    old_period = config.sample_period if config.variant == "zoh" else None
+    c = copy.deepcopy(with_variant(config, "zoh"))
+    c.sample_period = float(period)
+    if c.adaptation.dead_zone == (ZOH_DEAD_ZONE if old_period else 0.0):
+        c.adaptation.dead_zone = ZOH_DEAD_ZONE
+    choc = c.choc
+    if choc.loop_rate_poses == loop_rate_poses(choc.max_loop_rate,
+                                               old_period):
+        choc.loop_rate_poses = loop_rate_poses(choc.max_loop_rate, period)
+    if choc.preset != "paper":
+        model = make_model(c.robot) if choc.friction_band_per_arm else None
+        old_band = (_friction_band(config, model) if old_period
+                    else float("inf"))
+        if choc.friction_band == old_band:
+            choc.friction_band = _friction_band(c, model)
+    return c
+
+
 def _friction_band(config, model):
-    """The zoh CHOC's friction band at the start (a start that is not
-    this arm's, or not finite, is left to the validation: 0.05)."""
+    """The zoh CHOC's friction band: 0.05, or with
+    ``choc.friction_band_per_arm`` the arm's at the start (a start that is
+    not this arm's, or not finite, is left to the validation: 0.05)."""
+    if not config.choc.friction_band_per_arm:
+        return SAMPLED_FRICTION_BAND
     q0 = np.asarray(config.plant.initial_state, dtype=float)[:model.n]
     try:
         return sampled_friction_band(model, q0, config.sample_period)

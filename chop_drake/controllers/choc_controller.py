@@ -33,7 +33,10 @@ from chop_drake.controllers.choc.critic import ChocCritic
 from chop_drake.controllers.choc.feedforward import Feedforward
 from chop_drake.controllers.choc.law import ChocLaw
 from chop_drake.controllers.choc.loop_rate import fixed_input_weights
-from chop_drake.controllers.choc.sizing import complete_options
+from chop_drake.controllers.choc.sizing import (
+    SAMPLED_FRICTION_BAND,
+    complete_options,
+)
 from chop_drake.controllers.limits.saturation import (
     add_choc_torque_path,
     step_band,
@@ -104,8 +107,8 @@ class ChocController(ControllerPortsMixin, Diagram):
         options: a ChocConfig (None: ``ChocConfig()``, the repaired CHOC;
             ``choc_config.preset("paper")`` for the printed algorithm).
             Its nulls are sized from the arm (``choc_sizing``; a sampled
-            CHOC's ``friction_band`` at ``design_pose``, by
-            ``sampled.friction_band``).
+            CHOC's ``friction_band`` 0.05, or at ``design_pose`` with
+            ``friction_band_per_arm``, by ``sampled.friction_band``).
         sample_period: None for the continuous CHOC (or the plant's time
             step if the plant is discrete), T > 0 for the sampled one.
         adaptation: None, or an AdaptationConfig (the adaptive CHOC).
@@ -154,7 +157,9 @@ class ChocController(ControllerPortsMixin, Diagram):
                         else design_pose, dtype=float)
         qc = q0 if critic_pose is None else np.asarray(critic_pose, float)
         if period and opts.friction_band is None:
-            opts.friction_band = sampled_friction_band(model, q0, period)
+            opts.friction_band = (
+                sampled_friction_band(model, q0, period)
+                if opts.friction_band_per_arm else SAMPLED_FRICTION_BAND)
         lo, hi = tau_a_band(lower, upper, opts.nu1, opts.nu2, opts.tau_a_band)
         limits = (lo, hi, lower, upper)
         law = _law(model, opts, q0, qc, period, hw, limits, sampled_design,

@@ -18,7 +18,7 @@ import numpy as np
 
 from chop_drake.analysis.metrics import JOINT_ERROR_CLAIMS_RAD, window_claims
 from chop_drake.atomic import atomic_write
-from chop_drake.configuration import ConfigError, load_config, with_variant
+from chop_drake.configuration import ConfigError, load_config, sampled_at
 from chop_drake.studies.campaign.results import window_errors, window_spans
 from chop_drake.studies.campaign.store import CampaignStore
 
@@ -38,8 +38,7 @@ def sweep_design(periods_ms=DEFAULT_PERIODS_MS, duration=None, config=None):
         base = dataclasses.replace(base, duration=duration)
     entries = []
     for ms in periods_ms:
-        config = dataclasses.replace(with_variant(base, "zoh"),
-                                     sample_period=ms / 1000.0)
+        config = sampled_at(base, ms / 1000.0)
         try:
             validate_config(config)
         except ConfigError as e:

@@ -146,12 +146,17 @@ class ChocConfig:
     # exceeds the arm's (a lighter load: the friction scales with it)
     # otherwise feeds the excess back as negative damping, which the
     # sampled loop's bounded tau* cannot hold (the Scorbot's wrist ran away
-    # at 5 rad/s after the load fell to x0.25 at zoh). null: .inf
-    # continuous (the H-infinity results' feedforward); in the sampled
-    # (zoh) CHOC 0.05 / max(1, r), r the largest d T / H_jj over the joints
-    # at the design pose (d the friction's slope: a joint whose damping
-    # acts within a sample; chop_drake.controllers.sampled.friction_band).
+    # at 5 rad/s after the load fell to x0.25 at zoh). null: 0.05 in the
+    # sampled (zoh) CHOC (see friction_band_per_arm), .inf continuous (the
+    # H-infinity results' feedforward).
     friction_band: typing.Optional[float] = None
+    # friction_band null in the sampled CHOC: false: 0.05 rad/s | true:
+    # 0.05 / max(1, r), r the largest d T / H_jj over the joints at the
+    # design pose (d the friction's slope: a joint whose damping acts
+    # within a sample; chop_drake.controllers.sampled.friction_band).
+    # Random 7-joint arms at 10 ms (r 8-63) track 2-4x closer with it; the
+    # Scorbot at 50 ms (r 4.3) chatters (docs/readings.md#friction-band).
+    friction_band_per_arm: bool = False
     # Learning law: "paper" (eq 39, normalized gradient with the
     # concurrent-learning stack) | "gauss_newton" (eq 39's residual,
     # minimised by a Gauss-Newton step over extrapolation states) | "off".

@@ -12,11 +12,11 @@ block and a YAML file that names only the robot run the same law.
 - one-number gains (K1..K4, nu) widened to n entries, theta and R to 2n;
 - ``stack_size``: nw = n (2n + 1), the rank condition of eq 39;
 - ``friction_band``: inf (the measured velocity, eq 10 as printed)
-  continuous; a sampled CHOC's stays null here, for the arm's model at the
-  design pose
+  continuous; a sampled CHOC's stays null here, and the loader and the
+  block fill it: SAMPLED_FRICTION_BAND (0.05 rad/s), or with
+  ``friction_band_per_arm`` the arm's model's at the design pose
   (:func:`~chop_drake.controllers.sampled.friction_band.sampled_friction_band`:
-  SAMPLED_FRICTION_BAND, 0.05 rad/s, narrowed where a joint's damping
-  acts within a sample), which the loader and the block fill.
+  narrowed where a joint's damping acts within a sample).
 
 R and rho stay null: :class:`~chop_drake.controllers.choc.law.ChocLaw`
 resolves them (Bryson's rule on the bounds of mu; 2 gamma* at the design

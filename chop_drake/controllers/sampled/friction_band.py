@@ -1,5 +1,6 @@
-"""``choc.friction_band`` left null in a sampled CHOC: the band for the
-arm's friction and sample period.
+"""``choc.friction_band`` left null in a sampled CHOC with
+``choc.friction_band_per_arm``: the band for the arm's friction and sample
+period.
 
 tau^a compensates the nominal friction at the measured velocity while it
 is within the band of the velocity eq 7 asks for (the kernel's
@@ -19,9 +20,11 @@ r over the joints where r > 1, so that no joint's kick exceeds 0.05 rad/s:
     band = SAMPLED_FRICTION_BAND * min(1, 1 / max_j r_j).
 
 The shipped arms have r <= 1 at 10 ms except the Panda's joint 7 (1.15):
-the Scorbot's largest is 0.87 (joint 3), and their band stays 0.05.
-Random 7-joint arms (``random_arm.py 7 S``) have r = 8 to 63 on their
-wrists.
+the Scorbot's largest is 0.87 (joint 3). Random 7-joint arms
+(``random_arm.py 7 S``) have r = 8 to 63 on their wrists, and track 2-4
+times closer at 10 ms with it; but the Scorbot at 50 ms (r = 4.3)
+chatters, so it is an option, off by default
+(docs/readings.md#friction-band).
 """
 
 import numpy as np
