@@ -296,8 +296,9 @@ def test_the_step_kernel_knows_every_option():
         "max_loop_rate", "loop_rate_modes", "loop_rate_poses",
         "d_gain", "cost_form", "recenter", "fpsi", "input_matrix",
         "psi_ref_dot", "psi_star_dot", "learning", "stack", "stack_size",
-        # In the law's cst, read by choc_kernels.tau_a in every path.
-        "friction_band",
+        # In the law's cst, read by choc_kernels.tau_a in every path; the
+        # per-arm rule only sets friction_band before the law is made.
+        "friction_band", "friction_band_per_arm",
         "stack_points", "record_period", "critic_pose",
         "extrapolation_amplitude", "gn_regularization",
         # In the kernel: the minimal states are the law's Zx, the sampled
