@@ -34,6 +34,7 @@ from chop_drake.configuration.scenario_checks import (
 )
 from chop_drake.configuration.schema import ConfigError, with_variant
 from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
+from chop_drake.controllers.choc.config import preset
 from chop_drake.controllers.choc.sizing import (
     SAMPLED_FRICTION_BAND,
     complete_options,
@@ -140,7 +141,7 @@ def sampled_at(config, period):
     if choc.loop_rate_poses == loop_rate_poses(choc.max_loop_rate,
                                                old_period):
         choc.loop_rate_poses = loop_rate_poses(choc.max_loop_rate, period)
-    if choc.preset != "paper":
+    if preset(choc.preset).friction_band is None:  # not the preset's own
         model = make_model(c.robot) if choc.friction_band_per_arm else None
         old_band = (_friction_band(config, model) if old_period
                     else float("inf"))

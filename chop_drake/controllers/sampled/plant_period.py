@@ -45,6 +45,17 @@ def _plant_period(model, x, tau, T, substeps=PLANT_SUBSTEPS):
     return x
 
 
+def _central_difference(f, x):
+    """The Jacobian of f at x by central differences (step FD_STEP): its
+    column i is (f(x + h e_i) - f(x - h e_i)) / 2h."""
+    columns = []
+    for i in range(x.size):
+        dx = np.zeros(x.size)
+        dx[i] = FD_STEP
+        columns.append((f(x + dx) - f(x - dx)) / (2 * FD_STEP))
+    return np.column_stack(columns)
+
+
 def plant_substeps(model, q, v, tau, T):
     """The RK4 substeps over T for the plant at x = [q; v] under tau:
     PLANT_SUBSTEPS, or more where the spectral radius rho of the
@@ -54,16 +65,11 @@ def plant_substeps(model, q, v, tau, T):
     poses: 8 RK4 substeps of a 10 ms period overflow there, and 68-74 keep
     the state within 4e-3 of twice as many."""
     n = model.n
-    x0 = np.concatenate([q, v])
-    J = np.empty((2 * n, 2 * n))
-    for i in range(2 * n):
-        dx = np.zeros(2 * n)
-        dx[i] = FD_STEP
-        xp, xm = x0 + dx, x0 - dx
-        J[:n, i] = dx[n:] / FD_STEP
-        J[n:, i] = (model.forward_dynamics(xp[:n], xp[n:], tau)
-                    - model.forward_dynamics(xm[:n], xm[n:], tau)) / (
-                        2 * FD_STEP)
+    J = np.zeros((2 * n, 2 * n))
+    J[:n, n:] = np.eye(n)
+    J[n:] = _central_difference(
+        lambda x: model.forward_dynamics(x[:n], x[n:], tau),
+        np.concatenate([q, v]))
     rho = float(np.max(np.abs(np.linalg.eigvals(J))))
     if not np.isfinite(rho):
         return PLANT_SUBSTEPS
@@ -74,21 +80,9 @@ def plant_linearization(model, q, v, tau, T):
     """(A, B) of the nominal plant's one-period map x+ = A x + B tau at
     x = [q; v] and held tau (central differences, RK4 with
     :func:`plant_substeps`)."""
-    n = model.n
     x0 = np.concatenate([q, v])
+    tau = np.asarray(tau, dtype=float)
     k = plant_substeps(model, q, v, tau, T)
-    A = np.empty((2 * n, 2 * n))
-    B = np.empty((2 * n, n))
-    for i in range(2 * n):
-        dx = np.zeros(2 * n)
-        dx[i] = FD_STEP
-        A[:, i] = (_plant_period(model, x0 + dx, tau, T, k)
-                   - _plant_period(model, x0 - dx, tau, T, k)) / (
-                       2 * FD_STEP)
-    for i in range(n):
-        du = np.zeros(n)
-        du[i] = FD_STEP
-        B[:, i] = (_plant_period(model, x0, tau + du, T, k)
-                   - _plant_period(model, x0, tau - du, T, k)) / (
-                       2 * FD_STEP)
+    A = _central_difference(lambda x: _plant_period(model, x, tau, T, k), x0)
+    B = _central_difference(lambda u: _plant_period(model, x0, u, T, k), tau)
     return A, B
