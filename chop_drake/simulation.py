@@ -38,12 +38,14 @@ from pydrake.systems.analysis import (
 )
 from pydrake.systems.framework import EventStatus
 
-from chop_drake.analysis.flops import step_cost
+from chop_drake.analysis.flops import step_cost, step_flops
 from chop_drake.analysis.metrics import compute_metrics, parameter_metrics
 from chop_drake.analysis.windows import load_schedule, metric_windows
 from chop_drake.configuration import ConfigError
 from chop_drake.diagram import build_diagram, collect_log
+from chop_drake.disk_cache import cached
 from chop_drake.embedded import EmbeddedError
+from chop_drake.systems.arms.registry import model_files
 from chop_drake.tracking import TrackingVerdict
 
 # Consecutive steps without any progress of the simulated time after which
@@ -197,6 +199,15 @@ def _segments(duration, schedule):
     return segments
 
 
+def cached_step_flops(config, critic):
+    """step_flops(critic), kept per config (chop_drake.disk_cache): the
+    count runs the kernels as instrumented Python, about 0.2 s of every
+    zoh run's start-up otherwise. The whole config is the key, since the
+    controller is built from it."""
+    return cached("step_flops", repr(config), lambda: step_flops(critic),
+                  model_files(config.robot))
+
+
 def make_simulator(handles, config):
     """A Simulator of the diagram with ``config.simulator`` applied."""
     simulator = Simulator(handles.diagram)
@@ -310,7 +321,8 @@ def simulate(config, progress=False, handles=None, schedule=None):
         cctx = critic.GetMyContextFromRoot(context)
         runs = critic.get_packed_state(cctx)[critic.slices["schedule"]][1]
         metrics["control_step_cost"] = step_cost(
-            critic, learner_runs=runs,
+            critic, flops=cached_step_flops(config, critic),
+            learner_runs=runs,
             total_samples=max(int(np.ceil(
                 t_stop / critic.sample_period - 1e-9)), 1))
     return SimulationResult(

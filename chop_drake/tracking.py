@@ -52,6 +52,7 @@ class TrackingVerdict:
         self.judged = False
         self.lost = None
         self.initial = None
+        self._start_bound = None
 
     def check(self, root_context, t):
         """True at the step where tracking is lost (once). The first call
@@ -66,14 +67,20 @@ class TrackingVerdict:
                        - self._reference.Eval(trajectory))
         if self.initial is None:
             self.initial = error.copy()
-        settled = t >= self.start
-        self.judged = self.judged or settled
-        bound = (np.full(self._n, self.threshold) if settled
-                 else self.initial + self.threshold)
-        # The common case in one comparison; a NaN error fails it and
-        # counts as beyond the bound.
-        if np.all(error <= bound):
-            return False
+            self._start_bound = self.initial + self.threshold
+        # The common case in one comparison (this runs after every
+        # integrator step); a NaN error fails it and counts as beyond the
+        # bound.
+        if t >= self.start:
+            settled = self.judged = True
+            if error.max() <= self.threshold:
+                return False
+            bound = np.full(self._n, self.threshold)
+        else:
+            settled = False
+            bound = self._start_bound
+            if (error <= bound).all():
+                return False
         excess = np.where(error <= bound, -np.inf,
                           np.nan_to_num(error - bound, nan=np.inf))
         joint = int(np.argmax(excess))

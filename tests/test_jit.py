@@ -1,6 +1,7 @@
 """The kernels' on-disk cache follows the source of every kernel module."""
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -80,7 +81,11 @@ def test_a_zoh_run_with_the_jit_off_counts_the_same_flops(tmp_path):
     config = tmp_path / "c.yaml"
     config.write_text("variant: zoh\nduration: 0.3\n")
     flops = []
+    # The count is kept per config (chop_drake.disk_cache): without its
+    # folder, each run counts.
+    counts = Path(jit.cache_dir()).parent.parent / "step_flops"
     for disable in ("1", "0"):
+        shutil.rmtree(counts, ignore_errors=True)
         out = tmp_path / f"run{disable}"
         env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
         subprocess.run(

@@ -1,6 +1,7 @@
 """AtomicDir: an output folder appears whole or not at all; write_run:
 log.npz with n columns per signal and metrics.json whose config reloads."""
 
+import io
 import json
 import os
 
@@ -13,6 +14,7 @@ from chop_drake.analysis.results import (
     AtomicDir,
     OutputExistsError,
     check_output_dir,
+    save_log,
     write_run,
 )
 from chop_drake.configuration import Config, load_config
@@ -192,3 +194,22 @@ def test_write_run_of_an_n_joint_run(tmp_path, data, n):
     assert yaml_dump_typed(echoed, schema=Config) == yaml_dump_typed(
         config, schema=Config)
     assert len(saved["config"]["chi1"]) == n
+
+
+def test_save_log_is_a_compressed_npz_that_numpy_reads(tmp_path):
+    arrays = {"t": np.linspace(0.0, 1.0, 1001),
+              "delta": np.zeros((1001, 3)),
+              "runs": np.arange(5, dtype=np.int32)}
+    buffer = io.BytesIO()
+    save_log(buffer, arrays)
+    raw = sum(a.nbytes for a in arrays.values())
+    assert len(buffer.getvalue()) < raw / 2  # the zeros compress
+    buffer.seek(0)
+    with np.load(buffer) as log:
+        assert sorted(log.files) == sorted(arrays)
+        for name, value in arrays.items():
+            assert log[name].dtype == value.dtype
+            np.testing.assert_array_equal(log[name], value)
+    with pytest.raises(ValueError, match="pickle"):
+        save_log(tmp_path / "objects.npz",
+                 {"bad": np.array([None, {}], dtype=object)})

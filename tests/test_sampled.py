@@ -8,12 +8,14 @@ import dataclasses
 import numpy as np
 import pytest
 
+from chop_drake import disk_cache, simulation
+from chop_drake.analysis.flops import step_flops
 from chop_drake.analysis.metrics import torque_variation
 from chop_drake.configuration import ConfigError, load_config
 from chop_drake.controllers.limits.saturation import tau_a_band
 from chop_drake.controllers.sampled import design as sd
-from chop_drake.controllers.sampled import design_cache, plant_period
 from chop_drake.controllers.sampled import kernels as sk
+from chop_drake.controllers.sampled import plant_period
 from chop_drake.controllers.sampled import tuning as sampled_tuning
 from chop_drake.controllers.sampled.discrete import DiscreteChoc
 from chop_drake.controllers.sampled.tuning import design_for_config
@@ -507,7 +509,7 @@ def test_the_design_is_kept_on_disk_and_redone_when_its_inputs_change(
     design from its file instead of searching again; another
     sampled_damping is another file, designed anew."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(design_cache, "_CACHE", {})
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
     config = load_config(data="variant: zoh\nduration: 1.0\n")
     model = make_model(config.robot)
     first = design_for_config(config, model, make_law)
@@ -517,7 +519,7 @@ def test_the_design_is_kept_on_disk_and_redone_when_its_inputs_change(
     def no_search(*args, **kwargs):
         raise AssertionError("searched again")
 
-    monkeypatch.setattr(design_cache, "_CACHE", {})
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
     monkeypatch.setattr(sampled_tuning, "theta_scale", no_search)
     again = design_for_config(config, model, make_law)
     assert again.theta_scale == first.theta_scale < 1.0
@@ -529,9 +531,34 @@ def test_the_design_is_kept_on_disk_and_redone_when_its_inputs_change(
         design_for_config(other, model, make_law)
     # An unreadable file is designed anew, not an error.
     files[0].write_text("{not json")
-    monkeypatch.setattr(design_cache, "_CACHE", {})
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
     with pytest.raises(AssertionError, match="searched again"):
         design_for_config(config, model, make_law)
+
+
+def test_the_step_flop_count_is_kept_per_config(tmp_path, monkeypatch):
+    """A zoh run's flop count (metrics.json's control_step_cost) is counted
+    once per config and read back from its file; another config counts
+    anew, and a cached count is the one counting gives."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
+    config = load_config(data="variant: zoh\nduration: 0.2\n")
+    critic = build_diagram(config).controller.systems["critic"]
+    first = simulation.cached_step_flops(config, critic)
+    assert first == step_flops(critic)
+    assert first["flops_per_step"] > first["flops_per_step_without_learner"]
+    assert len(list((tmp_path / "step_flops").glob("*.json"))) == 1
+
+    def no_count(controller):
+        raise AssertionError("counted again")
+
+    monkeypatch.setattr(disk_cache, "_MEMORY", {})
+    monkeypatch.setattr(simulation, "step_flops", no_count)
+    assert simulation.cached_step_flops(config, critic) == first
+    other = load_config(data="variant: zoh\nduration: 0.2\n"
+                             "choc: {learning: off}\n")
+    with pytest.raises(AssertionError, match="counted again"):
+        simulation.cached_step_flops(other, critic)
 
 
 def test_the_design_plant_period_stops_at_an_overflow():

@@ -234,8 +234,40 @@ def sampled_extra_flops(controller, q, v):
     return total
 
 
+def step_flops(controller):
+    """The flops of one step of ``controller`` (a
+    :class:`chop_drake.controllers.sampled.discrete.DiscreteChoc`), near
+    its initial pose: ``flops_per_step`` with the learner (the worst case,
+    which the 10 ms budget must hold), ``flops_per_step_without_learner``
+    (a sample the learning schedule skips) and
+    ``flops_observer_and_compensation`` (in both). Counting runs the
+    kernels as instrumented Python (about 0.2 s on the Scorbot), so
+    callers may keep the result per config."""
+    law = controller.law
+    n = law.n
+    q, v, ref = _count_point(law)
+    w = controller.get_packed_state(
+        controller.CreateDefaultContext())[:law.num_weights]
+    extra = sampled_extra_flops(controller, q, v)
+    quiet = law_flops(law, q, v, *ref, w, np.zeros(n), learn=False) + extra
+    flops = (law_flops(law, q, v, *ref, w, np.zeros(n)) + extra
+             if law.c.learning != "off" else quiet)
+    return {
+        "flops_per_step": int(flops),
+        "flops_per_step_without_learner": int(quiet),
+        "flops_observer_and_compensation": int(extra),
+    }
+
+
+def _count_point(law):
+    """The state and reference where a step is counted and timed."""
+    n = law.n
+    return (law.q_init + 1e-3, np.full(n, 0.01),
+            (law.q_init, np.zeros(n), np.zeros(n)))
+
+
 def step_cost(controller, samples=200, learner_runs=None,
-              total_samples=None):
+              total_samples=None, flops=None):
     """Flops, the Cortex-M4F estimate and Python wall time of one step.
 
     ``flops_per_step`` is the step with the learner (the worst case, which
@@ -249,20 +281,11 @@ def step_cost(controller, samples=200, learner_runs=None,
             :class:`chop_drake.controllers.sampled.discrete.DiscreteChoc`.
         samples: number of timed steps.
         learner_runs, total_samples: the run's counts, or None.
+        flops: :func:`step_flops` of this controller, or None to count.
     """
-    law = controller.law
-    n = law.n
-    ctx = controller.CreateDefaultContext()
-    xd = controller.get_packed_state(ctx)
-    q = law.q_init + 1e-3
-    v = np.full(n, 0.01)
-    ref = (law.q_init, np.zeros(n), np.zeros(n))
-    w = xd[:law.num_weights]
-    extra = sampled_extra_flops(controller, q, v)
-    learning = law.c.learning != "off"
-    quiet = law_flops(law, q, v, *ref, w, np.zeros(n), learn=False) + extra
-    flops = (law_flops(law, q, v, *ref, w, np.zeros(n)) + extra
-             if learning else quiet)
+    counts = step_flops(controller) if flops is None else flops
+    q, v, ref = _count_point(controller.law)
+    xd = controller.get_packed_state(controller.CreateDefaultContext())
     x = np.concatenate([q, v])
     times = []
     # The step with its learner in it: each timed call replays the same
@@ -277,11 +300,11 @@ def step_cost(controller, samples=200, learner_runs=None,
             times.append(time.perf_counter() - start)
     finally:
         step.prefetch = ahead
+    flops = counts["flops_per_step"]
+    quiet = counts["flops_per_step_without_learner"]
     cycles = flops * CYCLES_PER_FLOP
-    out = {
-        "flops_per_step": int(flops),
-        "flops_per_step_without_learner": int(quiet),
-        "flops_observer_and_compensation": int(extra),
+    out = dict(counts)
+    out.update({
         "cortex_m4f_estimate_us": cycles / CLOCK_HZ * 1e6,
         "cortex_m4f_assumption": (
             f"{CYCLES_PER_FLOP:g} cycles per flop at "
@@ -289,7 +312,7 @@ def step_cost(controller, samples=200, learner_runs=None,
             f"{TRANSCENDENTAL_FLOPS} flops"
         ),
         "python_step_median_us": float(np.median(times) * 1e6),
-    }
+    })
     if learner_runs is not None and total_samples:
         frac = float(learner_runs) / float(total_samples)
         out["learner_runs"] = int(learner_runs)
@@ -299,4 +322,4 @@ def step_cost(controller, samples=200, learner_runs=None,
 
 
 __all__ = ["count_flops", "counting_kernels", "law_flops",
-           "sampled_extra_flops", "step_cost"]
+           "sampled_extra_flops", "step_cost", "step_flops"]

@@ -8,6 +8,7 @@ only replaced when ``force`` is set.
 
 import dataclasses
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,12 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from chop_drake.atomic import atomic_folder
 from chop_drake.configuration import Config
+
+# zlib's level for log.npz: a run's float signals shrink to about 66 % of
+# their size at any level, and level 1 writes them in a third of the time
+# of numpy's default (6): 0.15 s against 0.44 s for the paper scenario's
+# zoh log, 3.64 MB against 3.60 MB.
+LOG_COMPRESSLEVEL = 1
 
 LOG_KEYS = (
     "t", "delta", "delta_ref", "psi", "tau", "tau_star", "p", "p_desired",
@@ -123,13 +130,26 @@ def metrics_json(metrics):
                       default=_json_default)
 
 
+def save_log(file, arrays):
+    """Writes ``arrays`` ({name: array}) as an .npz (what ``np.load``
+    reads) to ``file``, a path or a binary file object: numpy's
+    ``savez_compressed`` at zlib level LOG_COMPRESSLEVEL."""
+    with zipfile.ZipFile(file, "w", compression=zipfile.ZIP_DEFLATED,
+                         compresslevel=LOG_COMPRESSLEVEL,
+                         allowZip64=True) as archive:
+        for name, value in arrays.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value),
+                                          allow_pickle=False)
+
+
 def write_run(folder, result, config, extra=None, log=True):
     """Writes metrics.json and (unless ``log`` is False) log.npz of one run
     into ``folder``; returns the metrics dict."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     if log:
-        np.savez_compressed(folder / "log.npz", **log_arrays(result))
+        save_log(folder / "log.npz", log_arrays(result))
     metrics = run_metrics(result, config, extra)
     (folder / "metrics.json").write_text(metrics_json(metrics))
     return metrics

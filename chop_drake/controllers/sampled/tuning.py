@@ -11,7 +11,6 @@ reference (its poses along one period) and keeps the result on disk.
 """
 
 import dataclasses
-import pathlib
 
 import numpy as np
 
@@ -27,7 +26,7 @@ from chop_drake.controllers.sampled.design import (
 )
 from chop_drake.controllers.sampled.design_cache import cached
 from chop_drake.controllers.sampled.discrete import DiscreteChoc
-from chop_drake.systems.arms.scorbot_urdf import models_dir
+from chop_drake.systems.arms.registry import model_files
 from chop_drake.systems.reference import check_reference
 
 
@@ -135,10 +134,7 @@ def design_for_config(config, model, make_law):
         return tune_theta(law_with, model, T, poses, limits, hw,
                           c.sampled_damping, c.sampled_design_loads)
 
-    files = list(models_dir().iterdir())
-    if config.robot.urdf:
-        files.append(pathlib.Path(config.robot.urdf))
-    return cached(key, compute, files)
+    return cached(key, compute, model_files(config.robot))
 
 
 def load_damping(config, model, make_law, factors):

@@ -142,9 +142,12 @@ def execute(run_id, data, logs=True, extra=None, reuse=True):
     _state["tasks"] += 1
     timing = {"first_task": first, "pid": os.getpid(), "reused": False}
     try:
-        import numpy as np
 
-        from chop_drake.analysis.results import log_arrays, run_metrics
+        from chop_drake.analysis.results import (
+            log_arrays,
+            run_metrics,
+            save_log,
+        )
         from chop_drake.simulation import simulate
         from chop_drake.studies.campaign.design import (
             canonical_data,
@@ -171,7 +174,7 @@ def execute(run_id, data, logs=True, extra=None, reuse=True):
         log_npz = None
         if logs and result.status != "interrupted":
             buffer = io.BytesIO()
-            np.savez_compressed(buffer, **log_arrays(result))
+            save_log(buffer, log_arrays(result))
             log_npz = buffer.getvalue()
         status = result.status
         timing["post_s"] = time.perf_counter() - post

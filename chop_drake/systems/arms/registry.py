@@ -127,6 +127,16 @@ def spec_path(name):
     return models_dir() / f"{name}.yaml"
 
 
+def model_files(robot):
+    """The files a RobotConfig's models are read from: the shipped models'
+    folder and ``robot.urdf`` (what a cached design or flop count of the
+    arm depends on besides the config)."""
+    files = sorted(models_dir().iterdir())
+    if robot.urdf:
+        files.append(Path(robot.urdf))
+    return files
+
+
 def arm_spec(robot, friction=True):
     """The ArmSpec of a RobotConfig: the shipped arm's, or one built from
     ``robot.urdf`` (no friction unless given, bounds required), with the
