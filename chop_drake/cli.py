@@ -203,6 +203,12 @@ def _print_summary(metrics):
             continue
         print(f"  {w['t0']:6.1f}-{w['t1']:6.1f} s: max |joint error| = "
               f"{max(err):.3e} rad  ({w['derived_from']})")
+        chatter = w.get("torque_chatter")
+        if chatter is not None:
+            print(f"      the torque chatters: joint {chatter['joint']} "
+                  f"reverses at {chatter['alternation']:.0%} of the samples, "
+                  f"rms step {chatter['step_rms_nm']:.3g} N·m "
+                  f"({chatter['step_fraction_of_range']:.1%} of its range)")
     print(f"  tau in [{metrics['tau_min']:.4f}, {metrics['tau_max']:.4f}]")
 
 

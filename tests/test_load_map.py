@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from chop_drake.analysis.metrics import run_command_inside
+from chop_drake.analysis.metrics import (
+    ALTERNATION_FRACTION,
+    run_command_inside,
+    torque_variation,
+    window_chatter,
+)
 from chop_drake.cli import main as cli_main
 from chop_drake.simulation import simulate
 from chop_drake.studies.campaign import load_map
@@ -75,6 +80,16 @@ def test_reduced_map_holds(tmp_path):
                                                            factor))
     assert math.isclose(cell["after_change_error_rad"], direct,
                         rel_tol=1e-9)
+    # Its torque chatter (or none) is the one the log's torque gives.
+    range_ = np.subtract(config.chi2, config.chi1)
+    rms, alt = torque_variation(log["tau"], after, ALTERNATION_FRACTION
+                                * range_)
+    assert cell["torque_chatter"] == window_chatter(rms, alt, range_)
+    chattering = [c for c in cells if c["torque_chatter"]]
+    listed = (out / "load_map_chatter.md").read_text()
+    assert all(f"| {c['arm']} | {c['variant']} | {c['adaptation']} | "
+               f"x{c['load_factor']:g} |" in listed for c in chattering)
+    assert ("No cell's torque chatters" in listed) is (not chattering)
 
 
 @pytest.mark.parametrize("arm", ["scorbot", "planar2"])

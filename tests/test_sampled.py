@@ -10,7 +10,7 @@ import pytest
 
 from chop_drake import disk_cache, simulation
 from chop_drake.analysis.flops import step_flops
-from chop_drake.analysis.metrics import torque_variation
+from chop_drake.analysis.metrics import torque_variation, window_chatter
 from chop_drake.configuration import ConfigError, load_config
 from chop_drake.controllers.limits.saturation import tau_a_band
 from chop_drake.controllers.sampled import design as sd
@@ -477,6 +477,23 @@ def test_short_zoh_run_has_no_alternation():
     assert max(h["torque_variation_rms"]) > 1e-2
     assert max(h["torque_alternation"]) > 0.1
     assert default.metrics["windows"][0]["torque_alternation"] is not None
+    # The windows name the chatter, the joint that does it.
+    assert default.metrics["windows"][0]["torque_chatter"] is None
+    chatter = hold.metrics["windows"][0]["torque_chatter"]
+    assert chatter["joint"] == 2 and chatter["alternation"] > 0.1
+
+
+def test_window_chatter_by_hand():
+    """A joint chatters when more than 10 % of its samples reverse and its
+    rms step exceeds 1 % of its range; the worst such joint is named."""
+    rng = [2.0, 2.0, 2.0]
+    # Joint 0 reverses often but by 0.5 % of its range; joint 1 by 5 %;
+    # joint 2 by 20 % but at 5 % of its samples.
+    assert window_chatter([0.01, 0.1, 0.4], [0.5, 0.5, 0.05], rng) == {
+        "joint": 1, "alternation": 0.5, "step_rms_nm": 0.1,
+        "step_fraction_of_range": 0.05}
+    assert window_chatter([0.01, 0.1, 0.4], [0.5, 0.1, 0.05], rng) is None
+    assert window_chatter(None, None, rng) is None
 
 
 # -- the claims (slow) ------------------------------------------------

@@ -11,6 +11,16 @@ SETTLE_FRACTION = 0.05
 ALTERNATION_FRACTION = 1.0e-3
 # The alternation threshold (N*m) when the torque range is not given.
 ALTERNATION_DEFAULT_NM = 1.0e-3
+# A window's torque chatters (window_chatter) when, on some joint, more
+# than CHATTER_ALTERNATION of its samples reverse the torque's change and
+# its rms change per sample exceeds CHATTER_STEP_FRACTION of the joint's
+# torque range chi2 - chi1: the period-2 limit cycle of an unstable
+# sampled loop, which the tanh bounds and a small tracking error can hide.
+# On the load map's cells (2026-12-21) the smooth ones reversed at 9 % of
+# their samples or fewer; the limit cycles of a lighter load at zoh at
+# 13-31 %, with rms steps of 1-46 % of the range.
+CHATTER_ALTERNATION = 0.1
+CHATTER_STEP_FRACTION = 0.01
 # Round-off allowed when a torque is checked against its bounds (N*m):
 # CHOC's command clip(tau_a, chi1 - nu1, chi2 - nu2) + tau*, with tau* in
 # [nu1, nu2], can pass a bound by a few ulps of it (1.4e-14 at 100 N*m).
@@ -61,6 +71,30 @@ def settle_time(t, w, t0, t1, fraction=SETTLE_FRACTION):
     return float(ts[last_far + 1] - t0)
 
 
+def window_chatter(rms, alternation, torque_range):
+    """The joint whose torque chatters in a window, as {joint,
+    alternation, step_rms_nm, step_fraction_of_range} (the one with the
+    largest rms step relative to its range), or None when none does or the
+    window has too few samples (see CHATTER_ALTERNATION).
+
+    Args:
+        rms, alternation: the window's torque_variation_rms and
+            torque_alternation (per joint, or None).
+        torque_range: chi2 - chi1 per joint.
+    """
+    if rms is None or alternation is None:
+        return None
+    fraction = np.asarray(rms, float) / np.asarray(torque_range, float)
+    chatters = ((np.asarray(alternation, float) > CHATTER_ALTERNATION)
+                & (fraction > CHATTER_STEP_FRACTION))
+    if not chatters.any():
+        return None
+    j = int(np.argmax(np.where(chatters, fraction, -np.inf)))
+    return {"joint": j, "alternation": float(alternation[j]),
+            "step_rms_nm": float(rms[j]),
+            "step_fraction_of_range": float(fraction[j])}
+
+
 def compute_metrics(log, windows, change_time=None, weight_scale=None,
                     torque_range=None, steady_windows=()):
     """Per-window errors, torque ranges and weight settling of a log.
@@ -108,6 +142,11 @@ def compute_metrics(log, windows, change_time=None, weight_scale=None,
         # tracking error can hide.
         (entry["torque_variation_rms"],
          entry["torque_alternation"]) = torque_variation(tau, mask, threshold)
+        entry["torque_chatter"] = (None if torque_range is None else
+                                   window_chatter(
+                                       entry["torque_variation_rms"],
+                                       entry["torque_alternation"],
+                                       torque_range))
         out["windows"].append(entry)
     out["steady_windows"] = []
     for t0, t1 in steady_windows:
@@ -130,6 +169,12 @@ def compute_metrics(log, windows, change_time=None, weight_scale=None,
         "change reverses sign, (tau_k+1 - tau_k)(tau_k - tau_k-1) < 0, with "
         "both changes above the threshold; per joint; 1 = the torque flips "
         "every sample, 0 = smooth"
+    )
+    out["torque_chatter_definition"] = (
+        f"a window's torque_chatter names the joint (the largest rms step "
+        f"against its range) whose torque_alternation exceeds "
+        f"{CHATTER_ALTERNATION:g} with an rms step above "
+        f"{CHATTER_STEP_FRACTION:g} of its range chi2 - chi1; null: smooth"
     )
     out["torque_alternation_threshold_nm"] = np.broadcast_to(
         threshold, (tau.shape[1],)).tolist()

@@ -17,6 +17,8 @@ rest), and each cell is judged by the goals of the defaults:
 
 Writes the campaign (results.csv, summary.md, runs/), ``load_map.md`` (the
 table), ``load_map_misses.md`` (the cells that miss, by name, and why),
+``load_map_chatter.md`` (the cells whose torque chatters after the
+change, a limit cycle that a small error can hide),
 ``load_map_damping.md`` (each zoh design's linearized loop damping on the
 plant of each load factor: where it is negative the cell cannot hold),
 ``load_map_need.md`` (the load factors the torque bounds allow, and those
@@ -31,10 +33,19 @@ from pathlib import Path
 
 import numpy as np
 
-from chop_drake.analysis.metrics import run_command_inside
+from chop_drake.analysis.metrics import (
+    CHATTER_ALTERNATION,
+    CHATTER_STEP_FRACTION,
+    run_command_inside,
+)
 from chop_drake.atomic import atomic_write
 from chop_drake.configuration import ConfigError, load_config
-from chop_drake.studies.campaign.results import factor_table
+from chop_drake.studies.campaign.load_map_report import (
+    chatter_table,
+    map_table,
+    misses,
+    plot_map,
+)
 
 ARMS = ("scorbot", "planar2", "puma560")
 VARIANTS = {
@@ -134,39 +145,22 @@ def load_cells(out, rows):
     cells = []
     for r in rows:
         path = Path(out) / "runs" / str(r["run"]) / "metrics.json"
-        inside = run_command_inside(json.loads(path.read_text())) if (
-            path.exists()) else None
+        metrics = json.loads(path.read_text()) if path.exists() else {}
+        inside = run_command_inside(metrics) if metrics else None
         holds, why = verdict(r, inside is not False)
         cells.append(r | {"after_change_error_rad": after_change_error(r),
                           "holds": holds, "why": why,
-                          "command_inside_bounds": inside})
+                          "command_inside_bounds": inside,
+                          "torque_chatter": after_change_chatter(metrics)})
     return cells
 
 
-def map_table(cells):
-    """Markdown: per arm, a row per (variant, adaptation, change time), a
-    column per factor; a cell that misses is marked ✗."""
-
-    def text(c):
-        e = c["after_change_error_rad"]
-        return (c["status"] if not np.isfinite(e) else f"{e:.1e}") + (
-            "" if c["holds"] else " ✗")
-
-    return factor_table(cells, ("arm", "variant", "adaptation",
-                                "change_time"),
-                        ("arm", "variant", "adaptation", "change (s)"), text)
-
-
-def misses(cells):
-    """Markdown table of the cells that miss, by name, and why."""
-    bad = [c for c in cells if not c["holds"]]
-    if not bad:
-        return "Every cell holds.\n"
-    return ("| arm | variant | adaptation | load factor | change (s) | why |\n"
-            "|---|---|---|---|---|---|\n" + "".join(
-                f"| {c['arm']} | {c['variant']} | {c['adaptation']} | "
-                f"x{c['load_factor']:g} | {c['change_time']:g} | "
-                f"{c['why']} |\n" for c in bad))
+def after_change_chatter(metrics):
+    """The torque chatter (analysis.metrics.window_chatter) of window 3,
+    from 10 s after the change to the end, or None (smooth, or no such
+    window)."""
+    windows = metrics.get("windows") or []
+    return windows[2].get("torque_chatter") if len(windows) > 2 else None
 
 
 def design_damping(cells, extra=""):
@@ -263,49 +257,6 @@ def limits_table(cells, extra=""):
     return "\n".join(lines) + "\n"
 
 
-def plot_map(cells, path):
-    """The heat map: one panel per arm, rows (variant, adaptation),
-    columns (factor, change time); the color is the error from 10 s after
-    the change, a cross marks a cell that misses."""
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
-    arms = list(dict.fromkeys(c["arm"] for c in cells))
-    rows = list(dict.fromkeys((c["variant"], c["adaptation"])
-                              for c in cells))
-    cols = sorted({(c["load_factor"], c["change_time"]) for c in cells})
-    finite = [e for c in cells
-              if np.isfinite(e := c["after_change_error_rad"]) and e > 0]
-    norm = LogNorm(vmin=min(finite, default=1e-5),
-                   vmax=max(finite, default=1e-1))
-    fig = Figure(figsize=(0.55 * len(cols) + 3.0, 1.4 + 2.8 * len(arms)))
-    axes = fig.subplots(len(arms), 1, squeeze=False,
-                        gridspec_kw={"hspace": 0.75})[:, 0]
-    image = None
-    for ax, arm in zip(axes, arms, strict=True):
-        grid = np.full((len(rows), len(cols)), np.nan)
-        for c in cells:
-            if c["arm"] != arm:
-                continue
-            i = rows.index((c["variant"], c["adaptation"]))
-            j = cols.index((c["load_factor"], c["change_time"]))
-            e = c["after_change_error_rad"]
-            grid[i, j] = e if np.isfinite(e) and e > 0 else np.nan
-            if not c["holds"]:
-                ax.text(j, i, "x", ha="center", va="center", fontsize=9,
-                        color="red", fontweight="bold")
-        image = ax.imshow(grid, cmap="viridis_r", norm=norm, aspect="auto")
-        ax.set_yticks(range(len(rows)),
-                      [f"{v}, {'adaptive' if k != 'none' else 'nominal'}"
-                       for v, k in rows], fontsize=7)
-        ax.set_xticks(range(len(cols)), [f"x{f:g}\n{t:g}s" for f, t in cols],
-                      fontsize=6)
-        ax.set_title(f"{arm}: max |joint error| from 10 s after the change",
-                     fontsize=9)
-    fig.colorbar(image, ax=list(axes), label="rad (blank: lost or failed)")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-
-
 def write_map(out, rows, extra=""):
     """load_map.md, load_map_misses.md, load_map_damping.md,
     load_map.json and load_map.png from the campaign's rows; returns the
@@ -317,10 +268,17 @@ def write_map(out, rows, extra=""):
     atomic_write(out / "load_map.md", (
         f"# The robustness map of the defaults\n\n{held} of {len(cells)} "
         f"cells hold. Max joint error from 10 s after the change (rad); "
-        f"✗: the cell misses its goal (load_map_misses.md says why).\n\n"
+        f"✗: the cell misses its goal (load_map_misses.md says why); ~: "
+        f"its torque chatters (load_map_chatter.md).\n\n"
         f"{map_table(cells)}"))
     atomic_write(out / "load_map_misses.md",
                  f"# The cells that miss\n\n{misses(cells)}")
+    atomic_write(out / "load_map_chatter.md", (
+        "# The cells whose torque chatters\n\nFrom 10 s after the change "
+        "to the end: the joint whose torque reverses its change at more "
+        f"than {CHATTER_ALTERNATION:.0%} of the samples with an rms step "
+        f"above {CHATTER_STEP_FRACTION:.0%} of its range (a limit cycle; "
+        "metrics.json's torque_chatter).\n\n" + chatter_table(cells)))
     atomic_write(out / "load_map_need.md", (
         "# What the bounds allow\n\nThe load factors each arm's torque "
         "bounds allow along its reference, and those the nominal CHOC's "
@@ -332,7 +290,8 @@ def write_map(out, rows, extra=""):
         + design_damping(cells, extra)))
     atomic_write(out / "load_map.json", json.dumps(
         [{k: c[k] for k in (*FIELDS, "status", "after_change_error_rad",
-                            "holds", "why", "command_inside_bounds")}
+                            "holds", "why", "command_inside_bounds",
+                            "torque_chatter")}
          for c in cells], indent=1, default=float))
     return cells
 
