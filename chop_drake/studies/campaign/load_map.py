@@ -37,6 +37,7 @@ from chop_drake.analysis.metrics import (
     CHATTER_ALTERNATION,
     CHATTER_STEP_FRACTION,
     run_command_inside,
+    window_chatter,
 )
 from chop_drake.atomic import atomic_write
 from chop_drake.configuration import ConfigError, load_config
@@ -157,10 +158,18 @@ def load_cells(out, rows):
 
 def after_change_chatter(metrics):
     """The torque chatter (analysis.metrics.window_chatter) of window 3,
-    from 10 s after the change to the end, or None (smooth, or no such
-    window)."""
+    from 10 s after the change to the end, from the run's metrics (its
+    torque variation and bounds, so that runs written before
+    metrics.json named the chatter are judged too), or None (smooth, or
+    no such window)."""
     windows = metrics.get("windows") or []
-    return windows[2].get("torque_chatter") if len(windows) > 2 else None
+    bounds = metrics.get("torque_bounds")
+    if len(windows) < 3 or bounds is None:
+        return None
+    w = windows[2]
+    return window_chatter(w.get("torque_variation_rms"),
+                          w.get("torque_alternation"),
+                          np.subtract(bounds["upper"], bounds["lower"]))
 
 
 def design_damping(cells, extra=""):
