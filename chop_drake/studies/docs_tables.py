@@ -49,6 +49,7 @@ STUDIES = {
     "drop-in": ("chop-drake drop-in", "drop_in.md"),
     "load-map": ("chop-drake load-map", "load_map.md"),
     "load-map-misses": ("chop-drake load-map", "load_map_misses.md"),
+    "load-map-chatter": ("chop-drake load-map", "load_map_chatter.md"),
     "load-map-damping": ("chop-drake load-map", "load_map_damping.md"),
     "load-map-need": ("chop-drake load-map", "load_map_need.md"),
 }
