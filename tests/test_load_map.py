@@ -18,6 +18,7 @@ from chop_drake.analysis.metrics import (
 from chop_drake.cli import main as cli_main
 from chop_drake.simulation import simulate
 from chop_drake.studies.campaign import load_map
+from chop_drake.systems.reference import reference_torque
 
 
 def _row(error, factor=1.5, adaptation="none", status="ok"):
@@ -100,8 +101,9 @@ def test_the_reference_torque_scales_with_the_load(arm):
 
     config = load_map.map_config(arm, "continuous", "none", 1.0, 20.0)
     model = make_model(config.robot)
-    tau = load_map.reference_torque(config, model)
-    tau3 = load_map.reference_torque(config, model.scaled(3.0))
+    tau = reference_torque(config.trajectory, model, config.duration)[1]
+    tau3 = reference_torque(config.trajectory, model.scaled(3.0),
+                            config.duration)[1]
     np.testing.assert_allclose(tau3, 3.0 * tau, rtol=1e-9,
                                atol=1e-12 * np.abs(tau).max())
     lim = load_map.load_limits(config, model)

@@ -292,6 +292,9 @@ def test_the_step_kernel_knows_every_option():
     assert {f.name for f in dataclasses.fields(ChocConfig)} == {
         "preset", "K1", "K2", "K3", "K4", "theta", "R", "rho", "alpha",
         "nu1", "nu2", "psi_nu1", "psi_nu2", "tau_a_band", "tanh_gain",
+        # The loader's rule for a null nu: it only sets nu1, nu2 before the
+        # law is made.
+        "nu_from_reference",
         # The law's R (design time).
         "max_loop_rate", "loop_rate_modes", "loop_rate_poses",
         "d_gain", "cost_form", "recenter", "fpsi", "input_matrix",

@@ -20,12 +20,18 @@ what ran:
   joint (0.02 N*m on the Scorbot);
 - ``robot.model``, ``plant.model``, ``plant.coulomb_epsilon``: the arm's;
 - ``adaptation.dead_zone``: 0 continuous, 0.02 in zoh;
+- ``choc.nu1``, ``choc.nu2`` (null, not the Scorbot): narrowed where the
+  reference needs more torque than chi - nu leaves the feedforward
+  (``choc.nu_from_reference``,
+  :mod:`chop_drake.controllers.choc.headroom`); a FeedforwardBandWarning
+  when it still does;
 - ``choc.friction_band``: inf continuous; 0.05 rad/s in zoh, or with
   ``choc.friction_band_per_arm`` the arm's at the start
   (:func:`chop_drake.controllers.sampled.friction_band.sampled_friction_band`).
 """
 
 import copy
+import warnings
 
 import numpy as np
 
@@ -35,12 +41,18 @@ from chop_drake.configuration.scenario_checks import (
 from chop_drake.configuration.schema import ConfigError, with_variant
 from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
 from chop_drake.controllers.choc.config import preset
+from chop_drake.controllers.choc.headroom import (
+    FeedforwardBandWarning,
+    headroom_report,
+    nu_for_reference,
+)
 from chop_drake.controllers.choc.sizing import (
     SAMPLED_FRICTION_BAND,
     complete_options,
     loop_rate_poses,
     widen,
 )
+from chop_drake.controllers.limits.saturation import BANDS, tau_a_band
 from chop_drake.controllers.sampled.friction_band import (
     sampled_friction_band,
 )
@@ -54,6 +66,7 @@ from chop_drake.systems.plant import PAPER_INITIAL_STATE
 from chop_drake.systems.reference import (
     UnreachableTargetError,
     reference_start,
+    reference_torque,
 )
 from chop_drake.systems.trajectory import TrajectoryConfig
 
@@ -95,6 +108,7 @@ def complete(config):
         c.plant.model = "analytic" if is_scorbot(robot) else "multibody"
     if c.plant.coulomb_epsilon is None:
         c.plant.coulomb_epsilon = float(spec.friction.coulomb_epsilon)
+    nu_null = (c.choc.nu1 is None, c.choc.nu2 is None)
     c.choc = complete_options(c.choc, n, c.chi1, c.chi2,
                               scorbot=is_scorbot(robot),
                               sample_period=(c.sample_period
@@ -116,6 +130,9 @@ def complete(config):
         t.phase = [0.0] * len(t.center)
     if c.plant.initial_state is None:
         c.plant.initial_state = _initial_state(c, model)
+    if c.controller == "choc":
+        model = model or make_model(robot, spec=spec)
+        _feedforward_headroom(c, model, nu_null)
     if c.variant == "zoh" and c.choc.friction_band is None:
         if model is None and c.choc.friction_band_per_arm:
             model = make_model(robot, spec=spec)
@@ -161,6 +178,52 @@ def _friction_band(config, model):
         return sampled_friction_band(model, q0, config.sample_period)
     except (ValueError, TypeError, IndexError):
         return SAMPLED_FRICTION_BAND
+
+
+def _feedforward_headroom(config, model, nu_null):
+    """choc.nu_from_reference: the null nu (``nu_null``: nu1's, nu2's)
+    narrowed where the reference needs more than chi - nu (not on the
+    Scorbot, whose nu is the paper's); then a FeedforwardBandWarning if
+    the reference still needs more than the feedforward's band. Bounds of
+    the wrong length are left to the validation, which names them."""
+    c = config.choc
+    if not _headroom_inputs_sane(config, model.n):
+        return
+    validate_trajectory_fields(config, model)
+    try:
+        times, tau = reference_torque(config.trajectory, model,
+                                      config.duration)
+    except UnreachableTargetError:
+        return  # the validation's reference check names the knot
+    if c.nu_from_reference and any(nu_null) and not is_scorbot(config.robot):
+        nu1, nu2 = nu_for_reference(tau, config.chi1, config.chi2, c.nu1,
+                                    c.nu2)
+        c.nu1 = nu1 if nu_null[0] else c.nu1
+        c.nu2 = nu2 if nu_null[1] else c.nu2
+    lo, hi = tau_a_band(config.chi1, config.chi2, c.nu1, c.nu2, c.tau_a_band)
+    text = headroom_report(tau, times, lo, hi)[1]
+    if text is not None:
+        warnings.warn(f"{text} (choc.nu1, choc.nu2 = {c.nu1}, {c.nu2})",
+                      FeedforwardBandWarning, stacklevel=4)
+
+
+def _headroom_inputs_sane(config, n):
+    """Whether the bounds, nu, tau_a_band and duration are what the
+    headroom needs (n finite values each, chi1 < nu1 < 0 < nu2 < chi2, a
+    finite duration > 0); anything else is left to the validation, which
+    names the user's field."""
+    c = config.choc
+    try:
+        chi1, chi2, nu1, nu2 = (np.asarray(x, dtype=float) for x in (
+            config.chi1, config.chi2, c.nu1, c.nu2))
+        duration = float(config.duration)
+    except (TypeError, ValueError):
+        return False
+    if not all(x.shape == (n,) and np.all(np.isfinite(x))
+               for x in (chi1, chi2, nu1, nu2)):
+        return False
+    return bool(np.all((chi1 < nu1) & (nu1 < 0) & (0 < nu2) & (nu2 < chi2))
+                and 0.0 < duration < np.inf and c.tau_a_band in BANDS)
 
 
 def _initial_state(config, model):

@@ -139,10 +139,43 @@ def check_reference(trajectory_config, model, duration, seed=None):
     return times, q
 
 
+# reference_torque: a joint sine is sampled every NEED_STEP s over the run
+# (up to NEED_HORIZON s: its joints' periods need not divide each other, so
+# its pattern need not repeat within one), a circle over one period at
+# CIRCLE_NEED_KNOTS knots.
+NEED_STEP = 0.02
+NEED_HORIZON = 600.0
+CIRCLE_NEED_KNOTS = 200
+
+
+def reference_torque(trajectory_config, model, duration, seed=None):
+    """(times, tau): the nominal torque the reference needs, H(q_r) qdd_r
+    + C(q_r, qd_r) qd_r + G(q_r) + F(qd_r) on ``model`` (samples x n). A
+    circle's qdd_r is the central difference of its IK knots' qd_r (one
+    period, periodic: 1.6e-4 of it at 200 knots)."""
+    c = trajectory_config
+    if c.kind == "joint_sine":
+        t1 = min(float(duration), NEED_HORIZON)
+        times = np.arange(0.0, t1 + 0.5 * NEED_STEP, NEED_STEP)
+        q, qd, qdd = joint_sine_at(c, times[:, None])
+    else:
+        period = 2.0 * math.pi / c.angular_frequency
+        times = np.arange(CIRCLE_NEED_KNOTS) * (period / CIRCLE_NEED_KNOTS)
+        q, qd = circle_knots(c, model, times, seed)[:2]
+        step = times[1] - times[0]
+        qdd = (np.roll(qd, -1, axis=0) - np.roll(qd, 1, axis=0)) / (2 * step)
+    tau = np.empty((len(times), model.n))
+    for k in range(len(times)):
+        H, h = model.dynamics(q[k], qd[k])
+        tau[k] = H @ qdd[k] + h
+    return times, tau
+
+
 __all__ = [
     "UnreachableTargetError",
     "check_reference",
     "circle_knots",
     "make_reference_source",
     "reference_start",
+    "reference_torque",
 ]

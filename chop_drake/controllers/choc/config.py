@@ -90,6 +90,13 @@ class ChocConfig:
     # bounds, i.e. the doubled static load that the bounds are sized for).
     nu1: typing.Optional[list[float]] = None
     nu2: typing.Optional[list[float]] = None
+    # The loader's null nu on an arm other than the Scorbot: narrowed on a
+    # joint whose reference needs more nominal torque than chi - nu leaves
+    # the feedforward, to chi - 1.25 x that need (never below 0.1 chi;
+    # chop_drake.controllers.choc.headroom, docs/readings.md#nu-headroom)
+    # (true) | 0.4 chi whatever the reference (false). ChocController, which
+    # does not see the reference, takes 0.4 chi.
+    nu_from_reference: bool = True
     # Bounds of psi* alone (rad/s), per joint. The paper bounds psi* and tau* by
     # the same nu (eq 18 bounds a velocity by torque limits, see
     # docs/readings.md#psi-bounds). null: nu1, nu2 on the Scorbot (the paper's

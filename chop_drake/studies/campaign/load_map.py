@@ -47,6 +47,7 @@ from chop_drake.studies.campaign.load_map_report import (
     misses,
     plot_map,
 )
+from chop_drake.systems.reference import reference_torque
 
 ARMS = ("scorbot", "planar2", "puma560")
 VARIANTS = {
@@ -203,27 +204,6 @@ def design_damping(cells, extra=""):
     return "\n".join(lines) + "\n"
 
 
-def reference_torque(config, model):
-    """The nominal torque the reference needs over one period (samples x
-    n): inverse dynamics with friction, H q_ddot + C q_dot + g + F."""
-    from chop_drake.systems.reference import circle_knots, joint_sine_at
-
-    t = config.trajectory
-    if t.kind == "joint_sine":
-        f = np.asarray(t.frequency, float)
-        times = np.linspace(0.0, 1.0 / f[f > 0].min(), 401)
-        q, qd, qdd = (np.array(x) for x in zip(
-            *(joint_sine_at(t, s) for s in times), strict=True))
-    else:
-        times = np.linspace(0.0, 2.0 * np.pi / t.angular_frequency, 201)
-        q, qd, qdd = circle_knots(t, model, times)[:3]
-    tau = []
-    for qi, vi, ai in zip(q, qd, qdd, strict=True):
-        H, h = model.dynamics(qi, vi)
-        tau.append(H @ ai + h)
-    return np.array(tau)
-
-
 def _worst(tau, lower, upper):
     """max over samples and joints of tau / the bound it pushes against."""
     return float(np.where(tau > 0, tau / upper, tau / lower).max())
@@ -231,7 +211,8 @@ def _worst(tau, lower, upper):
 
 def load_limits(config, model):
     """What bounds the load factors a cell can hold, from the reference's
-    nominal torque tau (:func:`reference_torque`); every inertial and
+    nominal torque tau over the run
+    (:func:`chop_drake.systems.reference.reference_torque`); every inertial and
     friction parameter times f makes it f tau:
 
     - ``bounds``: the largest f with f tau inside [chi1, chi2]: beyond it
@@ -240,7 +221,7 @@ def load_limits(config, model):
       fits the tau* band [nu1, nu2] of Remark 3: beyond them the nominal
       CHOC (whose feedforward keeps the nominal model) cannot make it up.
     """
-    tau = reference_torque(config, model)
+    tau = reference_torque(config.trajectory, model, config.duration)[1]
     c = config.choc
     chi1, chi2 = (np.asarray(x, float) for x in (config.chi1, config.chi2))
     nu1, nu2 = (np.asarray(x, float) for x in (c.nu1, c.nu2))
