@@ -65,6 +65,23 @@ def test_the_reference_torque_of_a_circle_uses_its_acceleration():
     np.testing.assert_allclose(tau, exact, atol=1e-3 * np.abs(exact).max())
 
 
+@pytest.mark.parametrize("arm", ["planar2", "puma560", "panda"])
+def test_the_shipped_arms_keep_their_nu(arm):
+    """Their references need at most 40 % of their bounds (the bounds are
+    sized for the doubled load), inside the feedforward's 0.6 chi: nu
+    stays 0.4 chi, and no warning."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FeedforwardBandWarning)
+        config = load_config(data=f"robot: {{name: {arm}}}")
+    np.testing.assert_allclose(config.choc.nu1, 0.4 * np.array(config.chi1))
+    np.testing.assert_allclose(config.choc.nu2, 0.4 * np.array(config.chi2))
+    _, tau = reference_torque(config.trajectory, make_model(config.robot),
+                              config.duration)
+    share = np.where(tau >= 0, tau / np.array(config.chi2),
+                     tau / np.array(config.chi1))
+    assert 0.3 < share.max() < 0.41
+
+
 def _planar2(bounds, extra=""):
     return ("robot: {name: planar2}\nduration: 8.0\n"
             f"chi1: {[-x for x in bounds]}\nchi2: {bounds}\n{extra}")
@@ -76,7 +93,6 @@ def test_the_loader_narrows_nu_where_the_reference_needs_it():
     loader narrows that joint's nu to chi - 1.25 need; the full bounds
     keep 0.4 chi, and nu_from_reference: false keeps it too."""
     full = load_config(data="robot: {name: planar2}\nduration: 8.0")
-    np.testing.assert_allclose(full.choc.nu2, 0.4 * np.array(full.chi2))
     model = make_model(full.robot)
     _, tau = reference_torque(full.trajectory, model, 8.0)
     hi, lo = tau.max(axis=0), -tau.min(axis=0)
