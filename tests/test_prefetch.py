@@ -96,6 +96,32 @@ def test_a_step_that_fails_in_the_thread_is_a_miss_not_a_wait(monkeypatch):
     assert not caller.is_alive() and taken == [None]
 
 
+def test_weights_their_own_next_ones_are_answered_not_chained_forever():
+    """float32 weights at rest: the step w + T w_dot rounds back to w (on
+    planar2 with the stm32 preset from about 2.5 s: |w| = 696, T |w_dot| =
+    6e-6, below half an ulp). The chain then had w as its next job after
+    every result, and take(w) waited for a chain that never ended (the
+    run hung). Here the step is 0, so every weight is its own next one."""
+    import threading
+
+    law = _law("robot: {name: planar2}")
+    w = law.riccati_weights()
+    ahead = LearnerPrefetch(law, 0.0)
+    taken = []
+
+    def loop():
+        for _ in range(20):  # twenty learner samples at rest
+            ahead.submit(w)
+            taken.append(ahead.take(w))
+
+    caller = threading.Thread(target=loop, daemon=True)
+    caller.start()
+    caller.join(timeout=10.0)
+    assert not caller.is_alive(), "take() waited for the chain forever"
+    assert len(taken) == 20 and all(t is not None for t in taken)
+    np.testing.assert_array_equal(taken[-1][0], learner_rate(law, w)[0])
+
+
 @pytest.mark.parametrize("choc", [
     "{psi_star_dot: true}", "{critic_pose: current}", "{learning: paper}",
     "{learning: off}"])

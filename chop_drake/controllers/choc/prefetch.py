@@ -159,7 +159,8 @@ class LearnerPrefetch:
         None."""
         key = self._key_of(w, Gc)
         with self._cond:
-            while self._running and self._coming(key):
+            while (self._running and self._coming(key)
+                   and key not in self._ready):
                 self._cond.wait()
             result = self._ready.pop(key, None)
             if result is None:
@@ -207,6 +208,12 @@ class LearnerPrefetch:
             if self._step is not None:
                 w_next = w + self._step * result[0]
                 nxt = (self._key_of(w_next, Gc), w_next, Gc)
+                if nxt[0] == key:
+                    # The step rounds away (float32 weights at rest): the
+                    # weights are their own next ones, and this result
+                    # answers them; chaining on would recompute it forever
+                    # while take() waited for it to be done.
+                    nxt = None
             with self._cond:
                 self._busy = None
                 self._ready[key] = result
