@@ -29,9 +29,9 @@ or lost tracking (status lost_tracking: a joint error beyond
 ``max_tracking_error`` from ``settling_time``, else 10 s, on, or beyond
 its initial error + ``max_tracking_error`` before; one line on stderr
 names the joint and the time); 2 bad input (config, arguments,
-output folder); 130 interrupted. A run that stops early (1, 130) still
-writes its results: they are the complete record of the run up to
-``t_stop``.
+output folder); 130 interrupted (SIGINT or SIGTERM). A run that stops
+early (1, 130) still writes its results: they are the complete record of
+the run up to ``t_stop``.
 """
 
 import argparse

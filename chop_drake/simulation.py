@@ -11,7 +11,8 @@ A run ends with one of these statuses:
 - ``integrator_failure``: Drake's integrator raised (e.g. step size below
   its minimum), or it stalled (simulated time not advancing over
   ``STALL_STEPS`` consecutive steps, while the dynamics stay finite);
-- ``interrupted``: SIGINT (Ctrl-C) during the run;
+- ``interrupted``: SIGINT (Ctrl-C) or SIGTERM (``kill``, ``timeout``, a
+  batch system) during the run;
 - ``lost_tracking``: a joint error beyond ``config.max_tracking_error``
   from the verdict's start on (``settling_time``, else 10 s:
   :mod:`chop_drake.tracking`; the first joint and time in ``reason`` and
@@ -108,7 +109,7 @@ class _Monitor:
         x = root_context.get_continuous_state_vector().CopyToVector()
         if self.interrupted:
             self.status = "interrupted"
-            self.reason = f"SIGINT received at t = {t:.4f} s"
+            self.reason = f"{self.interrupted} received at t = {t:.4f} s"
             return EventStatus.ReachedTermination(None, self.reason)
         # One dot product screens the whole continuous state (it holds the
         # plant state and, for the continuous critic, its weights): finite
@@ -252,14 +253,15 @@ def simulate(config, progress=False, handles=None, schedule=None):
     simulator.set_monitor(monitor)
     context = simulator.get_mutable_context()
 
-    def on_sigint(signum, frame):
-        monitor.interrupted = True
+    def on_signal(signum, frame):
+        monitor.interrupted = signal.Signals(signum).name
 
-    previous = None
+    previous = {}
     try:
-        previous = signal.signal(signal.SIGINT, on_sigint)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
     except ValueError:  # Not the main thread.
-        previous = None
+        previous = {}
     plant_context = handles.plant.GetMyMutableContextFromRoot(context)
     handles.plant.SetDeltaState(plant_context, config.plant.initial_state)
     start = time.perf_counter()
@@ -279,8 +281,8 @@ def simulate(config, progress=False, handles=None, schedule=None):
         monitor.status = "integrator_failure"
         monitor.reason = f"{e}".splitlines()[0]
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     wall = time.perf_counter() - start
     if monitor.status == "ok" and monitor.tracking.lost is not None:
         monitor.status = "lost_tracking"

@@ -167,13 +167,16 @@ def _wait_for_simulation(proc, timeout=120.0):
     raise AssertionError("no progress within the timeout: " + "".join(seen))
 
 
-def test_sigint_writes_the_interrupted_run(tmp_path):
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_writes_the_interrupted_run(tmp_path, sig):
+    """Ctrl-C, or the SIGTERM of kill, timeout or a batch system: the run
+    stops at the next step and writes what it ran, naming the signal."""
     cfg = _write_yaml(tmp_path, LONG)
     out = tmp_path / "run"
     proc = _cli(["simulate", str(cfg), "--out", str(out)])
     early = _wait_for_simulation(proc)
     time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, sig))
     stdout, stderr = proc.communicate(timeout=60)
     stderr = early + stderr
     assert proc.returncode == 130, stderr
@@ -181,7 +184,7 @@ def test_sigint_writes_the_interrupted_run(tmp_path):
     assert "interrupted" in stderr
     metrics, t = _load_run(out)
     assert metrics["status"] == "interrupted"
-    assert "SIGINT" in metrics["reason"]
+    assert sig in metrics["reason"]
     assert 0.0 < metrics["t_stop"] < 120.0
     assert abs(t[-1] - metrics["t_stop"]) <= 0.01 + 1e-9
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
