@@ -91,3 +91,29 @@ def test_a_negative_rest_rate_names_the_field():
         assert "choc.learning_rest_rate" in str(e)
     else:
         raise AssertionError("accepted a negative rate")
+
+
+def test_a_resting_check_runs_the_learner_once_per_weights(monkeypatch):
+    """A resting learner's weights hold, and its step depends on them (and
+    G) alone: the 100 checks of 1 s run the learner kernel once, and
+    decide what the full evaluation decides."""
+    from chop_drake.controllers.choc import critic as critic_module
+
+    law, critic, ctx, x, q0 = _critic(0.0)
+    w = critic.get_weights(ctx)
+    step, near = _rate(law, x, q0, w)
+    law, critic, ctx, x, q0 = _critic(0.0, rest=10.0 * near)
+    calls, original = [], critic_module.learner_rate
+
+    def counted(*args):
+        calls.append(args)
+        return original(*args)
+
+    monkeypatch.setattr(critic_module, "learner_rate", counted)
+    Simulator(critic, ctx).AdvanceTo(1.0 + 1e-9)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(critic.get_weights(ctx), w)
+    assert (critic.GetOutputPort("bellman_error").Eval(ctx)[1]
+            == step.bellman[1])
+    np.testing.assert_array_equal(
+        critic.EvalTimeDerivatives(ctx).CopyToVector(), 0.0)

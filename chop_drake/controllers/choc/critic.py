@@ -7,6 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from chop_drake.controllers.choc.config import LEARNER_INTERVAL
+from chop_drake.controllers.choc.prefetch import applies, learner_rate
 from chop_drake.controllers.choc.stack import StackLayout, stack_pairs
 
 
@@ -114,6 +115,13 @@ class ChocCritic(LeafSystem):
                 period_sec=LEARNER_INTERVAL, offset_sec=0.0,
                 update=self.UpdateRest,
             )
+        # A resting check whose learner step depends on the weights and G
+        # alone (prefetch.applies) runs the learner kernel only, and keeps
+        # its result for the last (w, G): a resting learner's weights do
+        # not move, so every check after the first is a lookup of the same
+        # numbers (12,000 law evaluations of a 120 s run otherwise).
+        self._rest_alone = self._rest is not None and applies(law)
+        self._rest_memo = None
         self._stack = None
         if c.learning == "paper" and c.stack == "recorded":
             self._stack = StackLayout(c.stack_size, law.num_weights, n)
@@ -223,14 +231,30 @@ class ChocCritic(LeafSystem):
         """The resting learner's check: the learner at this instant; it
         rests while |w_dot| <= learning_rest_rate |w|. Not resting, the
         cached step already ran it here."""
-        step = (self._evaluate(context, True) if self._resting(context)
-                else self.EvalStep(context))
+        if self._resting(context):
+            wdot, residual = self._resting_rate(context)
+        else:
+            step = self.EvalStep(context)
+            wdot, residual = step.wdot, step.bellman[1]
         w = self.get_weights(context)
         scale = float(np.linalg.norm(w))
         resting = scale > 0.0 and (
-            float(np.linalg.norm(step.wdot)) <= self._rest_rate * scale)
+            float(np.linalg.norm(wdot)) <= self._rest_rate * scale)
         discrete_state.get_mutable_vector(self._rest).SetFromVector(
-            [float(resting), step.bellman[1]])
+            [float(resting), residual])
+
+    def _resting_rate(self, context):
+        """(w_dot, residual) of the learner at this instant, for the
+        resting check."""
+        if not self._rest_alone:
+            step = self._evaluate(context, True)
+            return step.wdot, step.bellman[1]
+        w = self.get_weights(context)
+        Gc = adapt(self._law, self._theta, context)
+        key = (w.tobytes(), None if Gc is None else np.asarray(Gc).tobytes())
+        if self._rest_memo is None or self._rest_memo[0] != key:
+            self._rest_memo = (key, learner_rate(self._law, w, Gc))
+        return self._rest_memo[1]
 
     def UpdateLearner(self, context, discrete_state):
         """The held learner's event: w_dot and the residual at this
