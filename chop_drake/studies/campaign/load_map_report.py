@@ -55,7 +55,7 @@ def plot_map(cells, path):
     """The heat map: one panel per arm, rows (variant, adaptation),
     columns (factor, change time); the color is the error from 10 s after
     the change, a cross marks a cell that misses and a tilde one that holds
-but whose torque chatters."""
+    but whose torque chatters."""
     from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
 
