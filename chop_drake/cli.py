@@ -35,6 +35,7 @@ the run up to ``t_stop``.
 """
 
 import argparse
+import signal
 import sys
 
 from chop_drake.analysis.results import (
@@ -107,7 +108,8 @@ def cmd_simulate(args):
     if meshcat is not None:
         handles.visualization.visualizer.StartRecording()
     with AtomicDir(args.out, force=args.force) as tmp:
-        result = simulate(config, progress=not args.quiet, handles=handles)
+        result = simulate(config, progress=not args.quiet, handles=handles,
+                          stop_signals=(signal.SIGINT, signal.SIGTERM))
         metrics = write_run(tmp, result, config)
     _print_summary(metrics)
     if meshcat is not None:

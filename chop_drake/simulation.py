@@ -11,8 +11,9 @@ A run ends with one of these statuses:
 - ``integrator_failure``: Drake's integrator raised (e.g. step size below
   its minimum), or it stalled (simulated time not advancing over
   ``STALL_STEPS`` consecutive steps, while the dynamics stay finite);
-- ``interrupted``: SIGINT (Ctrl-C) or SIGTERM (``kill``, ``timeout``, a
-  batch system) during the run;
+- ``interrupted``: SIGINT (Ctrl-C) during the run, or another of
+  ``stop_signals`` (``chop-drake simulate`` adds SIGTERM: ``kill``,
+  ``timeout``, a batch system);
 - ``lost_tracking``: a joint error beyond ``config.max_tracking_error``
   from the verdict's start on (``settling_time``, else 10 s:
   :mod:`chop_drake.tracking`; the first joint and time in ``reason`` and
@@ -230,7 +231,8 @@ def build_checked(config, where, meshcat=None):
         ) from None
 
 
-def simulate(config, progress=False, handles=None, schedule=None):
+def simulate(config, progress=False, handles=None, schedule=None,
+             stop_signals=(signal.SIGINT,)):
     """Simulates ``config``; returns a SimulationResult (never raises on
     divergence, integrator failure or SIGINT: see the module docstring).
 
@@ -242,6 +244,11 @@ def simulate(config, progress=False, handles=None, schedule=None):
             inertial and friction parameter times factor from that time
             on), or None for config.parameter_change's. The derived
             metric windows follow it.
+        stop_signals: the signals that end the run cleanly, as status
+            ``interrupted`` (in the main thread only). ``chop-drake
+            simulate`` adds SIGTERM; a loop of runs (a study) leaves it
+            out, so that SIGTERM still ends the process and not only its
+            current run.
     """
     windows = metric_windows(config, schedule)
     if schedule is None:
@@ -257,32 +264,36 @@ def simulate(config, progress=False, handles=None, schedule=None):
         monitor.interrupted = signal.Signals(signum).name
 
     previous = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, on_signal)
-    except ValueError:  # Not the main thread.
-        previous = {}
-    plant_context = handles.plant.GetMyMutableContextFromRoot(context)
-    handles.plant.SetDeltaState(plant_context, config.plant.initial_state)
     start = time.perf_counter()
     try:
-        status = simulator.Initialize()
-        # The monitor also runs at Initialize (e.g. initial critic weights
-        # above max_weight_norm): then stop at t = 0. The load change is a
-        # segment boundary: at its time the plant's parameters change in
-        # its context.
-        for t_end, factor in _segments(config.duration, schedule):
-            if status.reason() == _TERMINATED:
-                break
-            if factor is not None:
-                handles.plant.SetLoadFactor(plant_context, factor)
-            status = simulator.AdvanceTo(t_end)
-    except RuntimeError as e:
-        monitor.status = "integrator_failure"
-        monitor.reason = f"{e}".splitlines()[0]
+        try:
+            for sig in stop_signals:
+                previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:  # Not the main thread.
+            pass
+        plant_context = handles.plant.GetMyMutableContextFromRoot(context)
+        handles.plant.SetDeltaState(plant_context,
+                                    config.plant.initial_state)
+        start = time.perf_counter()
+        try:
+            status = simulator.Initialize()
+            # The monitor also runs at Initialize (e.g. initial critic
+            # weights above max_weight_norm): then stop at t = 0. The load
+            # change is a segment boundary: at its time the plant's
+            # parameters change in its context.
+            for t_end, factor in _segments(config.duration, schedule):
+                if status.reason() == _TERMINATED:
+                    break
+                if factor is not None:
+                    handles.plant.SetLoadFactor(plant_context, factor)
+                status = simulator.AdvanceTo(t_end)
+        except RuntimeError as e:
+            monitor.status = "integrator_failure"
+            monitor.reason = f"{e}".splitlines()[0]
     finally:
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            if handler is not None:  # None: installed from C, unknown
+                signal.signal(sig, handler)
     wall = time.perf_counter() - start
     if monitor.status == "ok" and monitor.tracking.lost is not None:
         monitor.status = "lost_tracking"

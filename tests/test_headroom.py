@@ -43,9 +43,10 @@ def test_the_reference_torque_of_a_joint_sine_is_drakes():
     """planar2's chain kernels against MultibodyPlant's own calls."""
     config = load_config(data="robot: {name: planar2}\nduration: 8.0")
     model = make_model(config.robot)
-    times, tau = reference_torque(config.trajectory, model, 8.0)
-    _, drake = reference_torque(config.trajectory, model.without_chain(), 8.0)
-    assert times[-1] == pytest.approx(8.0) and tau.shape == (len(times), 2)
+    times, tau = reference_torque(config.trajectory, model)
+    _, drake = reference_torque(config.trajectory, model.without_chain())
+    assert times[-1] == pytest.approx(120.0)  # whatever the duration
+    assert tau.shape == (len(times), 2)
     np.testing.assert_allclose(tau, drake, rtol=1e-9,
                                atol=1e-9 * np.abs(tau).max())
 
@@ -55,7 +56,7 @@ def test_the_reference_torque_of_a_circle_uses_its_acceleration():
     against the analytic IK's own delta_ddot."""
     config = load_config(data="{}")
     model = make_model(config.robot)
-    times, tau = reference_torque(config.trajectory, model, 120.0)
+    times, tau = reference_torque(config.trajectory, model)
     circle = make_circle(config.trajectory)
     exact = []
     for t in times:
@@ -75,8 +76,7 @@ def test_the_shipped_arms_keep_their_nu(arm):
         config = load_config(data=f"robot: {{name: {arm}}}")
     np.testing.assert_allclose(config.choc.nu1, 0.4 * np.array(config.chi1))
     np.testing.assert_allclose(config.choc.nu2, 0.4 * np.array(config.chi2))
-    _, tau = reference_torque(config.trajectory, make_model(config.robot),
-                              config.duration)
+    _, tau = reference_torque(config.trajectory, make_model(config.robot))
     share = np.where(tau >= 0, tau / np.array(config.chi2),
                      tau / np.array(config.chi1))
     assert 0.3 < share.max() < 0.41
@@ -94,7 +94,7 @@ def test_the_loader_narrows_nu_where_the_reference_needs_it():
     keep 0.4 chi, and nu_from_reference: false keeps it too."""
     full = load_config(data="robot: {name: planar2}\nduration: 8.0")
     model = make_model(full.robot)
-    _, tau = reference_torque(full.trajectory, model, 8.0)
+    _, tau = reference_torque(full.trajectory, model)
     hi, lo = tau.max(axis=0), -tau.min(axis=0)
     B = 1.5 * np.maximum(hi, lo)   # the larger side needs 0.67 chi
     bounds = [float(x) for x in B]
@@ -116,9 +116,24 @@ def test_a_reference_beyond_the_bounds_warns_and_names_the_joint():
     """Bounds below the reference's need: no nu leaves the feedforward
     enough, and the loader says which joint, when and how much."""
     full = load_config(data="robot: {name: planar2}\nduration: 8.0")
-    _, tau = reference_torque(full.trajectory, make_model(full.robot), 8.0)
+    _, tau = reference_torque(full.trajectory, make_model(full.robot))
     bounds = [float(x) for x in 0.8 * np.abs(tau).max(axis=0)]
     with pytest.warns(FeedforwardBandWarning,
                       match=r"needs .* N\*m on joint \d at t = "):
         config = load_config(data=_planar2(bounds))
     np.testing.assert_allclose(config.choc.nu2, 0.1 * np.array(bounds))
+
+
+def test_nu_does_not_follow_a_duration_set_later():
+    """The need is sampled over 120 s whatever the run's duration, so a
+    duration changed after loading (--duration, a sweep) keeps the nu it
+    was loaded with: the same as loading it with that duration."""
+    sine = ("robot: {name: planar2}\ntrajectory: {kind: joint_sine, "
+            "center: [0.0, 1.5], amplitude: [1.0, 1.0], "
+            "frequency: [0.5, 0.185]}\nduration: %s\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FeedforwardBandWarning)
+        short, long = (load_config(data=sine % d) for d in ("0.1", "30.0"))
+    assert short.choc.nu1 == long.choc.nu1
+    assert short.choc.nu2 == long.choc.nu2
+    assert short.choc.nu2 != (0.4 * np.array(short.chi2)).tolist()

@@ -101,9 +101,8 @@ def test_the_reference_torque_scales_with_the_load(arm):
 
     config = load_map.map_config(arm, "continuous", "none", 1.0, 20.0)
     model = make_model(config.robot)
-    tau = reference_torque(config.trajectory, model, config.duration)[1]
-    tau3 = reference_torque(config.trajectory, model.scaled(3.0),
-                            config.duration)[1]
+    tau = reference_torque(config.trajectory, model)[1]
+    tau3 = reference_torque(config.trajectory, model.scaled(3.0))[1]
     np.testing.assert_allclose(tau3, 3.0 * tau, rtol=1e-9,
                                atol=1e-12 * np.abs(tau).max())
     lim = load_map.load_limits(config, model)

@@ -184,17 +184,17 @@ def _feedforward_headroom(config, model, nu_null):
     """choc.nu_from_reference: the null nu (``nu_null``: nu1's, nu2's)
     narrowed where the reference needs more than chi - nu (not on the
     Scorbot, whose nu is the paper's); then a FeedforwardBandWarning if
-    the reference still needs more than the feedforward's band. Bounds of
-    the wrong length are left to the validation, which names them."""
+    the reference still needs more than the feedforward's band. Bad
+    bounds, nu or trajectory fields, and an unreachable circle, are left to
+    the validation, which names the user's field (and the knot)."""
     c = config.choc
     if not _headroom_inputs_sane(config, model.n):
         return
-    validate_trajectory_fields(config, model)
     try:
-        times, tau = reference_torque(config.trajectory, model,
-                                      config.duration)
-    except UnreachableTargetError:
-        return  # the validation's reference check names the knot
+        validate_trajectory_fields(config, model)
+        times, tau = reference_torque(config.trajectory, model)
+    except (ConfigError, UnreachableTargetError):
+        return
     if c.nu_from_reference and any(nu_null) and not is_scorbot(config.robot):
         nu1, nu2 = nu_for_reference(tau, config.chi1, config.chi2, c.nu1,
                                     c.nu2)
@@ -208,22 +208,20 @@ def _feedforward_headroom(config, model, nu_null):
 
 
 def _headroom_inputs_sane(config, n):
-    """Whether the bounds, nu, tau_a_band and duration are what the
-    headroom needs (n finite values each, chi1 < nu1 < 0 < nu2 < chi2, a
-    finite duration > 0); anything else is left to the validation, which
-    names the user's field."""
+    """Whether the bounds, nu and tau_a_band are what the headroom needs
+    (n finite values each, chi1 < nu1 < 0 < nu2 < chi2); anything else is
+    left to the validation, which names the user's field."""
     c = config.choc
     try:
         chi1, chi2, nu1, nu2 = (np.asarray(x, dtype=float) for x in (
             config.chi1, config.chi2, c.nu1, c.nu2))
-        duration = float(config.duration)
     except (TypeError, ValueError):
         return False
     if not all(x.shape == (n,) and np.all(np.isfinite(x))
                for x in (chi1, chi2, nu1, nu2)):
         return False
     return bool(np.all((chi1 < nu1) & (nu1 < 0) & (0 < nu2) & (nu2 < chi2))
-                and 0.0 < duration < np.inf and c.tau_a_band in BANDS)
+                and c.tau_a_band in BANDS)
 
 
 def _initial_state(config, model):

@@ -139,28 +139,36 @@ def check_reference(trajectory_config, model, duration, seed=None):
     return times, q
 
 
-# reference_torque: a joint sine is sampled every NEED_STEP s over the run
-# (up to NEED_HORIZON s: its joints' periods need not divide each other, so
-# its pattern need not repeat within one), a circle over one period at
-# CIRCLE_NEED_KNOTS knots.
+# reference_torque: a joint sine is sampled over NEED_HORIZON s whatever
+# the run's duration (its joints' periods need not divide each other, so
+# its pattern need not repeat within one; and a duration set after the
+# config is read, by --duration or a sweep, must see the same need), every
+# NEED_STEP s or 1 / (NEED_PER_PERIOD f_max); a circle over one period at
+# CIRCLE_NEED_KNOTS knots (the analytic IK) or CIRCLE_NEED_KNOTS_IK
+# (Drake's InverseKinematics, 1.1 s for 200 knots on the Panda).
 NEED_STEP = 0.02
-NEED_HORIZON = 600.0
+NEED_HORIZON = 120.0
+NEED_PER_PERIOD = 20
 CIRCLE_NEED_KNOTS = 200
+CIRCLE_NEED_KNOTS_IK = 50
 
 
-def reference_torque(trajectory_config, model, duration, seed=None):
+def reference_torque(trajectory_config, model, seed=None):
     """(times, tau): the nominal torque the reference needs, H(q_r) qdd_r
     + C(q_r, qd_r) qd_r + G(q_r) + F(qd_r) on ``model`` (samples x n). A
     circle's qdd_r is the central difference of its IK knots' qd_r (one
-    period, periodic: 1.6e-4 of it at 200 knots)."""
+    period, periodic: 1.6e-4 of it at 200 knots, 2.6e-3 at 50)."""
     c = trajectory_config
     if c.kind == "joint_sine":
-        t1 = min(float(duration), NEED_HORIZON)
-        times = np.arange(0.0, t1 + 0.5 * NEED_STEP, NEED_STEP)
+        f = np.abs(np.asarray(c.frequency, dtype=float))
+        step = min(NEED_STEP, 1.0 / (NEED_PER_PERIOD * max(f.max(), 1e-9)))
+        times = np.arange(0.0, NEED_HORIZON + 0.5 * step, step)
         q, qd, qdd = joint_sine_at(c, times[:, None])
     else:
         period = 2.0 * math.pi / c.angular_frequency
-        times = np.arange(CIRCLE_NEED_KNOTS) * (period / CIRCLE_NEED_KNOTS)
+        knots = (CIRCLE_NEED_KNOTS if _analytic(model)
+                 else CIRCLE_NEED_KNOTS_IK)
+        times = np.arange(knots) * (period / knots)
         q, qd = circle_knots(c, model, times, seed)[:2]
         step = times[1] - times[0]
         qdd = (np.roll(qd, -1, axis=0) - np.roll(qd, 1, axis=0)) / (2 * step)

@@ -221,7 +221,7 @@ def load_limits(config, model):
       fits the tau* band [nu1, nu2] of Remark 3: beyond them the nominal
       CHOC (whose feedforward keeps the nominal model) cannot make it up.
     """
-    tau = reference_torque(config.trajectory, model, config.duration)[1]
+    tau = reference_torque(config.trajectory, model)[1]
     c = config.choc
     chi1, chi2 = (np.asarray(x, float) for x in (config.chi1, config.chi2))
     nu1, nu2 = (np.asarray(x, float) for x in (c.nu1, c.nu2))
