@@ -131,7 +131,8 @@ def complete(config):
     if c.plant.initial_state is None:
         c.plant.initial_state = _initial_state(c, model)
     if c.controller == "choc":
-        model = model or make_model(robot, spec=spec)
+        if model is None:
+            model = make_model(robot, spec=spec)
         _feedforward_headroom(c, model, nu_null)
     if c.variant == "zoh" and c.choc.friction_band is None:
         if model is None and c.choc.friction_band_per_arm:
