@@ -336,6 +336,9 @@ def make_parser():
     bench.add_argument("--baseline", default=None, metavar="DIR",
                        help="only: the paper scenario side by side with "
                        "the checkout DIR (its environment in DIR/.venv)")
+    bench.add_argument("--adaptive", action="store_true",
+                       help="only: the adaptive CHOC's wall time against "
+                       "the nominal one's per shipped arm, interleaved")
     bench.add_argument("--step-timing", action="store_true",
                        help="only: the sampled step timed per sample, as "
                        "in a 1 kHz torque callback (the Panda at 1 ms)")

@@ -109,3 +109,31 @@ def test_step_timing_splits_the_learner_samples_at_1_khz():
     assert row["samples"] == 50 and row["mismatches"] == 0
     assert row["learner_samples"] == 5
     assert all(0 < m <= p for m, p in (row["learner_us"], row["other_us"]))
+
+
+def test_adaptive_ratio_runs_the_scenarios_that_simulate_runs():
+    """The interleaved nominal and adaptive runs of ``bench --adaptive``
+    end where simulate() of the same configs ends, the load change
+    applied at its time (a change at 1.0 s that the chunks of 0.75 s do
+    not meet on a boundary)."""
+    import numpy as np
+
+    from chop_drake.configuration import load_config
+    from chop_drake.simulation import simulate
+    from chop_drake.studies.bench_adaptive import adaptive_ratio
+
+    extra = "parameter_change: {time: 1.0, factor: 2.0}\n"
+    row = adaptive_ratio("scorbot", 2.0, chunk=0.75, extra=extra)
+    assert row["nominal_s"] > 0 and row["adaptive_s"] > 0
+    for kind, final in zip(("none", "concurrent_learning"),
+                           row["final_states"], strict=True):
+        config = load_config(data=(
+            f"robot: {{name: scorbot}}\nduration: 2.0\n"
+            f"adaptation: {{kind: {kind}}}\n{extra}"))
+        result = simulate(config)
+        x = np.concatenate([result.log["delta"][-1],
+                            result.log["psi"][-1]])
+        np.testing.assert_allclose(final, x, rtol=0, atol=1e-6)
+    # Without the change the runs end elsewhere: the check is not vacuous.
+    moved = adaptive_ratio("scorbot", 2.0, chunk=0.75)["final_states"]
+    assert np.max(np.abs(np.subtract(moved, row["final_states"]))) > 1e-6

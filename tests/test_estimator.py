@@ -100,6 +100,34 @@ def test_dominates_is_a_positive_definite_margin():
     assert not dominates(np.diag([1.0, 0.4]), H0, 0.5)
 
 
+@pytest.mark.parametrize("name", ["planar2", "puma560", "panda"])
+def test_inertia_scales_above_the_margin_keep_h_dominant(name):
+    """The estimator skips H(q, theta) where every lumped inertia scale is
+    above pd_margin times its nominal: checked by Cholesky of H - margin
+    H0 at random poses, scales just above the margin and others spread
+    over the box, and a scale below the margin that loses it."""
+    model = make_model(RobotConfig(name=name))
+    theta0 = model.parameters
+    k = model.lumped.inertia_scales
+    H0s = [(q, model.initial_mass_matrix(q))
+           for q in RNG.uniform(-2.0, 2.0, (20, model.n))]
+    margin = 0.05
+    for trial in range(20):
+        theta = theta0.copy()
+        theta[:k] *= RNG.uniform(margin, 10.0, k)
+        theta[:k][trial % k] = 1.001 * margin * theta0[trial % k]
+        model.set_parameters(theta)
+        for q, H0 in H0s:
+            assert dominates(model.mass_matrix(q), H0, margin)
+    # One link far lighter than the margin: the bound is not vacuous.
+    theta = theta0.copy()
+    theta[:k] *= margin
+    theta[k - 1] = 0.0
+    model.set_parameters(theta)
+    assert not all(dominates(model.mass_matrix(q), H0, 1.001 * margin)
+                   for q, H0 in H0s)
+
+
 def _closed_loop(variant, factor=2.0, change=1.0, duration=6.0):
     config = load_config(data=(
         f"duration: {duration}\nvariant: {variant}\n"
@@ -203,8 +231,8 @@ def test_filters_in_torque_units_keep_the_filtered_identity():
     """On the PUMA 560 (torque scales 1.2-150 N m) the continuous filters
     are state in units of each joint's torque scale; read back, they
     satisfy tau_f = Y_f theta along a known motion (the residual port,
-    every term filtered: tau_f, Yp_f, Yr_f), and tau_f is the torque
-    through 1/(lambda s + 1)."""
+    every term filtered: tau_f and the regressor filter W), and tau_f is
+    the torque through 1/(lambda s + 1)."""
     model = make_model(RobotConfig(name="puma560"))
     config = AdaptationConfig(kind="concurrent_learning")
     est = ParameterEstimator(config, model)

@@ -27,6 +27,8 @@ evaluation. Then:
   joint errors;
 - peak RSS (resource.getrusage) and the machine (CPU model, cores, load).
 
+``--adaptive`` runs only the adaptive CHOC against the nominal one, per
+shipped arm, the two simulators advanced in turn (:mod:`bench_adaptive`).
 ``--step-timing`` runs only the sampled step timed per sample
 (:mod:`step_timing`: the Panda at 1 ms, ``--step-duration`` s).
 ``--quick`` runs short scenarios only (well under a minute). ``--out FILE``
@@ -37,8 +39,8 @@ side by side with another checkout (:mod:`bench_baseline`).
 import json
 import sys
 
+from chop_drake.studies import bench_adaptive, step_timing
 from chop_drake.studies import bench_parts as parts
-from chop_drake.studies import step_timing
 from chop_drake.studies.bench_baseline import print_side_by_side, side_by_side
 from chop_drake.studies.bench_runs import (
     CASES,
@@ -129,6 +131,16 @@ def main(args):
         print(f"the Panda's sampled step at 1 ms, each of its samples "
               f"replayed at the loop's clock ({duration:g} s):")
         step_timing.print_rows(report["step_timing"])
+        report["machine_after"] = machine_info()
+        return _write(report, out_path)
+    if getattr(args, "adaptive", False):
+        duration = 20.0 if quick else 120.0
+        report["adaptive_ratio"] = [
+            bench_adaptive.adaptive_ratio(arm, duration)
+            for arm in bench_adaptive.ARMS]
+        print("the adaptive CHOC's wall time against the nominal one's "
+              "(default scenarios, interleaved):")
+        bench_adaptive.print_rows(report["adaptive_ratio"])
         report["machine_after"] = machine_info()
         return _write(report, out_path)
     baseline = getattr(args, "baseline", None)

@@ -14,7 +14,10 @@ regressor form):
     tau_f = Y_f theta,  Y_f = (Yp - Yp_f) / lambda + Yr_f,
 
 where x_f is x through the filter (Yp_f starts at Yp(0), tau_f and Yr_f at
-0, so the identity holds from t = 0). The estimate follows the
+0, so the identity holds from t = 0). The two regressor filters are one:
+W = lambda Yr_f - Yp_f is itself Yr lambda - Yp through the filter, and
+Y_f = (Yp + W) / lambda (n m states where there were 2 n m, for the
+integrator to carry and check). The estimate follows the
 residuals r_j = tau_f,j - Y_f,j theta_hat over a history stack of
 (Y_f, tau_f) pairs recorded every ``record_period`` (concurrent learning:
 a point enters while the stack has room, then replaces one only where that
@@ -102,11 +105,17 @@ class ParameterEstimator(LeafSystem):
         self._hi = np.where(t0 > 0, hi * t0, np.where(t0 < 0, lo * t0,
                                                       hi * self._scale))
         self._T = None if sample_period is None else float(sample_period)
+        # The parameters that scale PSD terms of H (a MultibodyPlant arm's
+        # lumped body and rotor scales): H(theta) dominates margin H0
+        # wherever each is above margin times its nominal, no H needed.
+        lumped = getattr(model, "lumped", None)
+        self._psd = 0 if lumped is None else lumped.inertia_scales
         self._state = self.DeclareVectorInputPort(name="state", size=2 * n)
         self._tau = self.DeclareVectorInputPort(name="tau", size=n)
-        # Continuous: tau_f, Yp_f, Yr_f, theta. Discrete: the filtered
-        # per-sample equation u_f = Phi_f theta and the last sample's Yp, Yr.
-        names = (("tau_f", n), ("Yp_f", n * m), ("Yr_f", n * m),
+        # Continuous: tau_f, W = lambda Yr_f - Yp_f, theta. Discrete: the
+        # filtered per-sample equation u_f = Phi_f theta and the last
+        # sample's Yp, Yr.
+        names = (("tau_f", n), ("W", n * m),
                  ("theta", m)) if sample_period is None else (
             ("tau_f", n), ("Phi_f", n * m), ("Yp_prev", n * m),
             ("Yr_prev", n * m), ("theta", m))
@@ -128,8 +137,7 @@ class ParameterEstimator(LeafSystem):
             u = np.maximum(1.0, np.maximum(-np.asarray(model.torque_lower),
                                            np.asarray(model.torque_upper)))
             self._unit[self._sl["tau_f"]] = u
-            self._unit[self._sl["Yp_f"]] = np.repeat(u, m)
-            self._unit[self._sl["Yr_f"]] = np.repeat(u, m)
+            self._unit[self._sl["W"]] = np.repeat(u, m)
             self._xs = self.DeclareContinuousState(BasicVector(self._x0))
         else:
             self._xs = self.DeclareDiscreteState(BasicVector(self._x0))
@@ -194,14 +202,15 @@ class ParameterEstimator(LeafSystem):
         return context.get_discrete_state(self._xs).CopyToVector()
 
     def Initialize(self, context, state):
-        """The momentum filter starts at Yp(x(0)) (tau_f = Y_f theta from
-        t = 0); the discrete variant remembers Yp, Yr at x(0)."""
+        """The momentum filter starts at Yp(x(0)), so W at -Yp(x(0))
+        (tau_f = Y_f theta from t = 0); the discrete variant remembers Yp,
+        Yr at x(0)."""
         x = self._x(context)
         s = self._state.Eval(context)
         n = self._n
         Yp, Yr = self._model.regressor(s[:n], s[n:])
         if self._T is None:
-            x[self._sl["Yp_f"]] = Yp.ravel()
+            x[self._sl["W"]] = -Yp.ravel()
         else:
             x[self._sl["Yp_prev"]] = Yp.ravel()
             x[self._sl["Yr_prev"]] = Yr.ravel()
@@ -228,8 +237,7 @@ class ParameterEstimator(LeafSystem):
         theta = x[self._sl["theta"]]
         if self._T is None:
             Yp, Yr = self._model.regressor(q, v)
-            Yp_f = x[self._sl["Yp_f"]].reshape(n, m)
-            Yf = (Yp - Yp_f) / lam + x[self._sl["Yr_f"]].reshape(n, m)
+            Yf = (Yp + x[self._sl["W"]].reshape(n, m)) / lam
             tau_f = x[self._sl["tau_f"]]
         else:  # The per-sample equation, filtered, per unit time.
             Yp = Yr = None
@@ -247,8 +255,7 @@ class ParameterEstimator(LeafSystem):
         if self._T is None:
             filt = np.concatenate([
                 (self._tau.Eval(context) - x[self._sl["tau_f"]]) / lam,
-                (Yp.ravel() - x[self._sl["Yp_f"]]) / lam,
-                (Yr.ravel() - x[self._sl["Yr_f"]]) / lam,
+                (lam * Yr.ravel() - Yp.ravel() - x[self._sl["W"]]) / lam,
             ])
         A_stack, c_stack, _, tt = self._info.Eval(context)
         dtheta = np.zeros(self._m)
@@ -289,11 +296,14 @@ class ParameterEstimator(LeafSystem):
         H(q, theta) lose positive definiteness, removed."""
         out = np.where(((theta <= self._lo) & (dtheta < 0))
                        | ((theta >= self._hi) & (dtheta > 0)), 0.0, dtheta)
+        k, margin = self._psd, self._c.pd_margin
+        if k and np.all(theta[:k] > margin * self._theta0[:k]):
+            return out  # H >= margin H0 (LumpedParameters.inertia_scales)
         model = self._model
         H0 = model.initial_mass_matrix(q)
         model.set_parameters(theta)
         H = model.mass_matrix(q)
-        if dominates(H, H0, self._c.pd_margin):
+        if dominates(H, H0, margin):
             return out  # H >= margin H0: positive definite with room.
         # Project the update on the tangent of the generalized eigenvalue
         # lambda_min(H, H0) = margin: d lambda / d theta_i = u^T H_i u.
@@ -360,11 +370,13 @@ class ParameterEstimator(LeafSystem):
             rows.append(Yf.copy())
             taus.append(tau_f.copy())
         else:
-            best, best_i = sigma_min(np.array(rows), self._scale), -1
+            trial = np.array(rows)
+            best, best_i = sigma_min(trial, self._scale), -1
             for i in range(P):
-                trial = np.array(rows)
+                kept = trial[i].copy()
                 trial[i] = Yf
                 s = sigma_min(trial, self._scale)
+                trial[i] = kept
                 if s > best:
                     best, best_i = s, i
             if best_i >= 0:

@@ -85,7 +85,7 @@ def sigma_min(Y, scale):
     """Smallest singular value of the stacked, scaled, normalized rows."""
     if len(Y) == 0:
         return 0.0
-    rows = np.concatenate([y * scale for y in Y], axis=0)
+    rows = (np.asarray(Y) * scale).reshape(-1, scale.size)
     rows = rows / (1.0 + np.linalg.norm(rows, axis=1, keepdims=True))
     s = np.linalg.svd(rows, compute_uv=False)
     return float(s[-1]) if rows.shape[0] >= rows.shape[1] else 0.0

@@ -134,6 +134,15 @@ class LumpedParameters:
             np.ones(len(self.bodies) + len(self.rotors)), f.T.ravel()])
         self._n = n
 
+    @property
+    def inertia_scales(self):
+        """How many leading entries of theta scale a body's or a rotor's
+        inertia. H(q, theta) = sum_k theta_k H_k(q) over them, every H_k
+        positive semidefinite (a body's or a rotor's kinetic energy
+        alone), so H(q, theta) - c H(q, theta0) is positive definite
+        wherever theta_k > c theta0_k for every k (theta0_k > 0)."""
+        return len(self.bodies) + len(self.rotors)
+
     def regressor(self, q, v, eps=1e-6):
         """(Yp, Yr), each n x size, in delta coordinates."""
         m, plant = self.model, self.model.plant

@@ -1,0 +1,80 @@
+"""``chop-drake bench --adaptive``: the adaptive CHOC's wall time against
+the nominal one's, per shipped arm, measured interleaved.
+
+The machine this project is measured on swings in speed by up to 2.7x
+within minutes, so two runs timed one after the other say little about
+their ratio. Here both simulators of an arm's default scenario (the same
+config but ``adaptation.kind``) live in one process and advance in turn,
+``chunk`` simulated seconds at a time, each chunk timed on its own: a
+swing slows both alike. The load change of the scenario is applied to both
+plants at its time, as :func:`chop_drake.simulation.simulate` does. The
+wall times are of ``AdvanceTo`` alone (the diagram's build and the
+simulator's initialization are left out, as in ``wall_time_s``).
+"""
+
+import time
+
+import numpy as np
+
+from chop_drake.analysis.windows import load_schedule
+from chop_drake.configuration import load_config
+from chop_drake.diagram import build_diagram
+from chop_drake.simulation import make_simulator
+
+ARMS = ("scorbot", "planar2", "puma560")
+
+
+def _start(config):
+    handles = build_diagram(config)
+    simulator = make_simulator(handles, config)
+    context = simulator.get_mutable_context()
+    plant_context = handles.plant.GetMyMutableContextFromRoot(context)
+    handles.plant.SetDeltaState(plant_context, config.plant.initial_state)
+    simulator.Initialize()
+    return handles, simulator, plant_context
+
+
+def adaptive_ratio(arm, duration=120.0, chunk=2.0, extra=""):
+    """{arm, duration_s, nominal_s, adaptive_s, ratio, chunk ratios'
+    median, final_states}: ``robot: {name: arm}`` with default options
+    (and the YAML ``extra``), nominal and ``adaptation: {kind:
+    concurrent_learning}``, advanced in turn; final_states are the plants'
+    [delta; delta_dot] at the end, nominal then adaptive."""
+    runs = []
+    for kind in ("none", "concurrent_learning"):
+        config = load_config(data=(
+            f"robot: {{name: {arm}}}\nduration: {duration}\n"
+            f"adaptation: {{kind: {kind}}}\n{extra}"))
+        runs.append(_start(config))
+    schedule = load_schedule(config)
+    ends = sorted({*np.arange(chunk, duration, chunk).round(9), duration,
+                   *(t for t, _ in schedule if t < duration)})
+    walls = np.zeros((len(ends), 2))
+    for k, t_end in enumerate(ends):
+        for i, (handles, simulator, plant_context) in enumerate(runs):
+            for t, factor in schedule:
+                if simulator.get_context().get_time() == t:
+                    handles.plant.SetLoadFactor(plant_context, factor)
+            start = time.perf_counter()
+            simulator.AdvanceTo(t_end)
+            walls[k, i] = time.perf_counter() - start
+    total = walls.sum(axis=0)
+    return {
+        "arm": arm,
+        "duration_s": duration,
+        "nominal_s": float(total[0]),
+        "adaptive_s": float(total[1]),
+        "ratio": float(total[1] / total[0]),
+        "median_chunk_ratio": float(np.median(walls[:, 1] / walls[:, 0])),
+        "final_states": [
+            handles.plant.GetOutputPort("state").Eval(plant_context).tolist()
+            for handles, _, plant_context in runs],
+    }
+
+
+def print_rows(rows):
+    for r in rows:
+        print(f"  {r['arm']:8s} {r['duration_s']:g} s: nominal "
+              f"{r['nominal_s']:.2f} s, adaptive {r['adaptive_s']:.2f} s, "
+              f"ratio {r['ratio']:.2f} (median over chunks "
+              f"{r['median_chunk_ratio']:.2f})")
