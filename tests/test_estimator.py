@@ -15,6 +15,7 @@ from chop_drake.controllers.adaptation.estimator import ParameterEstimator
 from chop_drake.controllers.adaptation.kernels import (
     dominates,
     gauss_newton_rate,
+    theta_rate,
 )
 from chop_drake.simulation import simulate
 from chop_drake.systems.arms.registry import RobotConfig, make_model
@@ -92,6 +93,57 @@ def test_load_factor_prior_moves_an_unexcited_parameter_with_the_rest():
     gauss_newton_rate(np.zeros((1, m)), np.zeros(1), A, c, theta, scale,
                       xi0, False, 1.0, 1e-3, out)
     assert np.abs(out).max() < 1e-9
+
+
+def test_theta_rate_dead_zone_box_and_positive_definite_flag():
+    """theta_rate: zero inside the dead zone, where the stack's residual
+    sum_j |t_j - Y_j theta|^2 (formed here directly) is below dz^2 sum_j
+    |t_j|^2, the Gauss-Newton rate outside it, a parameter on its bound
+    held, and the flag that asks for H's check."""
+    m, n, P = 4, 2, 6
+    Y = RNG.normal(size=(P, n, m))
+    scale = RNG.uniform(0.5, 2.0, m)
+    true = RNG.uniform(0.5, 2.0, m)
+    t = np.einsum("pnm,m->pn", Y, true)
+    Ys = Y * scale
+    A = np.einsum("pni,pnj->ij", Ys, Ys)
+    c = np.einsum("pni,pn->i", Ys, t)
+    tt = float(np.sum(t * t))
+    lo, hi = np.full(m, 0.1), np.full(m, 10.0)
+    zero_Y, zero_r = np.zeros((n, m)), np.zeros(n)
+
+    def rate(theta, dz, psd=0, theta0=None, lo=lo):
+        out = np.empty(m)
+        flag = theta_rate(A, c, tt, dz, theta, scale, theta / scale, False,
+                          2.0, 1e-3, lo, hi, psd,
+                          np.ones(m) if theta0 is None else theta0, 0.05,
+                          zero_Y, zero_r, out)
+        return out, flag
+
+    theta = true * 1.01
+    residual = np.sum((t - np.einsum("pnm,m->pn", Y, theta)) ** 2)
+    ratio = np.sqrt(residual / tt)
+    inside, flag = rate(theta, 1.01 * ratio)
+    assert not inside.any() and not flag  # a zero update: nothing to check
+    outside, flag = rate(theta, 0.99 * ratio)
+    expected = np.empty(m)
+    gauss_newton_rate(zero_Y, zero_r, A, c, theta, scale, theta / scale,
+                      False, 2.0, 1e-3, expected)
+    np.testing.assert_array_equal(outside, expected)
+    assert flag and np.all(np.sign(outside) == np.sign(true - theta))
+    # Above its true value, on its lower bound and pushed down: held; the
+    # rest move.
+    high = theta.copy()
+    high[0] = 1.5 * true[0]
+    floor = lo.copy()
+    floor[0] = high[0]
+    assert rate(high, 0.0)[0][0] < 0.0
+    held, _ = rate(high, 0.0, lo=floor)
+    assert held[0] == 0.0 and np.all(held[1:] != 0.0)
+    # The first two parameters scale PSD terms of H: no check while both
+    # are above 0.05 times their nominal, a check when one is not.
+    assert not rate(theta, 0.0, psd=2)[1]
+    assert rate(theta, 0.0, psd=2, theta0=theta / 0.04)[1]
 
 
 def test_dominates_is_a_positive_definite_margin():

@@ -51,9 +51,10 @@ from pydrake.systems.framework import (
 from chop_drake.controllers.adaptation.config import ZOH_DEAD_ZONE
 from chop_drake.controllers.adaptation.kernels import (
     dominates,
-    gauss_newton_rate,
+    filter_rates,
     parameter_scales,
     sigma_min,
+    theta_rate,
 )
 
 
@@ -110,6 +111,9 @@ class ParameterEstimator(LeafSystem):
         # wherever each is above margin times its nominal, no H needed.
         lumped = getattr(model, "lumped", None)
         self._psd = 0 if lumped is None else lumped.inertia_scales
+        dz = config.dead_zone
+        self._dead_zone = float(dz if dz is not None else (
+            0.0 if self._T is None else ZOH_DEAD_ZONE))
         self._state = self.DeclareVectorInputPort(name="state", size=2 * n)
         self._tau = self.DeclareVectorInputPort(name="tau", size=n)
         # Continuous: tau_f, W = lambda Yr_f - Yp_f, theta. Discrete: the
@@ -244,28 +248,30 @@ class ParameterEstimator(LeafSystem):
             Yf = x[self._sl["Phi_f"]].reshape(n, m) / self._T
             tau_f = x[self._sl["tau_f"]] / self._T
         r = tau_f - Yf @ theta
-        value.set_value((Yp, Yr, Yf, r, theta, q, tau_f))
+        value.set_value((Yp, Yr, Yf, r, theta, q, tau_f, x))
 
     def rates(self, context):
-        """(filter rates, theta_hat rate) at ``context``."""
-        Yp, Yr, Yf, r, theta, q, _ = self._eval.Eval(context)
-        x = self._x(context)
-        lam = self._c.filter_time_constant
+        """(filter rates or None in the discrete variant, theta_hat rate)
+        at ``context``."""
+        Yp, Yr, _, _, theta, q, _, x = self._eval.Eval(context)
         filt = None
         if self._T is None:
-            filt = np.concatenate([
-                (self._tau.Eval(context) - x[self._sl["tau_f"]]) / lam,
-                (lam * Yr.ravel() - Yp.ravel() - x[self._sl["W"]]) / lam,
-            ])
+            filt = np.empty(self._n * (self._m + 1))
+            filter_rates(self._tau.Eval(context), x[self._sl["tau_f"]], Yp,
+                         Yr, x[self._sl["W"]],
+                         self._c.filter_time_constant, filt)
+        return filt, self._theta_rate(context, theta, q)
+
+    def _theta_rate(self, context, theta, q):
         A_stack, c_stack, _, tt = self._info.Eval(context)
-        dtheta = np.zeros(self._m)
-        if A_stack.any() and not self._in_dead_zone(A_stack, c_stack, tt,
-                                                    theta):
-            gauss_newton_rate(self._no_point, self._no_residual, A_stack,
-                              c_stack, theta, self._scale, self._xi0,
-                              self._c.prior == "load_factor", self._c.gain,
-                              self._c.regularization, dtheta)
-        return filt, self._project(theta, dtheta, q)
+        dtheta = np.empty(self._m)
+        if theta_rate(A_stack, c_stack, tt, self._dead_zone, theta,
+                      self._scale, self._xi0, self._c.prior == "load_factor",
+                      self._c.gain, self._c.regularization, self._lo,
+                      self._hi, self._psd, self._theta0, self._c.pd_margin,
+                      self._no_point, self._no_residual, dtheta):
+            dtheta = self._keep_positive_definite(theta, dtheta, q)
+        return dtheta
 
     def CalcStackInfo(self, context, value):
         """sum Y_j^T Y_j and sum Y_j^T t_j over the stack (scaled), its
@@ -280,25 +286,10 @@ class ParameterEstimator(LeafSystem):
             c += Ys.T @ tj
         value.set_value((A, c, sigma_min(Y, S), float(np.sum(t * t))))
 
-    def _in_dead_zone(self, A, c, tt, theta):
-        """The stack's residual sum_j |t_j - Y_j theta|^2 = tt - 2 xi^T c
-        + xi^T A xi (xi = S^-1 theta) below dead_zone^2 tt."""
-        dz = self._c.dead_zone
-        if dz is None:
-            dz = 0.0 if self._T is None else ZOH_DEAD_ZONE
-        if dz <= 0.0:
-            return False
-        xi = theta / self._scale
-        return tt - 2.0 * xi @ c + xi @ A @ xi < dz * dz * tt
-
-    def _project(self, theta, dtheta, q):
-        """The update with the components that leave the box, or that make
-        H(q, theta) lose positive definiteness, removed."""
-        out = np.where(((theta <= self._lo) & (dtheta < 0))
-                       | ((theta >= self._hi) & (dtheta > 0)), 0.0, dtheta)
-        k, margin = self._psd, self._c.pd_margin
-        if k and np.all(theta[:k] > margin * self._theta0[:k]):
-            return out  # H >= margin H0 (LumpedParameters.inertia_scales)
+    def _keep_positive_definite(self, theta, out, q):
+        """The update (inside the box) with the component that makes
+        H(q, theta) lose positive definiteness removed."""
+        margin = self._c.pd_margin
         model = self._model
         H0 = model.initial_mass_matrix(q)
         model.set_parameters(theta)
@@ -320,9 +311,13 @@ class ParameterEstimator(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._T is not None:
             return  # the discrete variant has no continuous state
-        filt, dtheta = self.rates(context)
-        derivatives.SetFromVector(
-            np.concatenate([filt, dtheta]) / self._unit)
+        Yp, Yr, _, _, theta, q, _, x = self._eval.Eval(context)
+        out = np.empty(x.size)
+        filter_rates(self._tau.Eval(context), x[self._sl["tau_f"]], Yp, Yr,
+                     x[self._sl["W"]], self._c.filter_time_constant, out)
+        out[self._sl["theta"]] = self._theta_rate(context, theta, q)
+        out /= self._unit
+        derivatives.SetFromVector(out)
 
     def Update(self, context, discrete_state):
         """One sample of the discrete variant at t_k: the equation of the
@@ -353,7 +348,7 @@ class ParameterEstimator(LeafSystem):
 
     # -- the stack ------------------------------------------------------
     def Record(self, context, discrete_state):
-        _, _, Yf, r, theta, _, tau_f = self._eval.Eval(context)
+        _, _, Yf, r, theta, _, tau_f, _ = self._eval.Eval(context)
         count, level, Y, t = self._unpack_stack(context)
         skip = int(context.get_discrete_state(self._stack).value()[2])
         c, n, m, P = self._c, self._n, self._m, self._c.stack_size

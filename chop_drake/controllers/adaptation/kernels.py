@@ -60,6 +60,70 @@ def gauss_newton_rate(Yf, r, A_stack, c_stack, theta, scale, xi0, prior,
 
 
 @njit
+def theta_rate(A_stack, c_stack, tt, dead_zone, theta, scale, xi0, prior,
+               gain, reg, lo, hi, psd, theta0, margin, Yf0, r0, out):
+    """theta_hat_dot into ``out`` (m): zero while the stack is empty or in
+    its dead zone (the stack's residual sum_j |t_j - Y_j theta|^2 = tt -
+    2 xi^T c + xi^T A xi, xi = S^-1 theta, below dead_zone^2 tt), else
+    :func:`gauss_newton_rate` (Yf0, r0: a zero current point), with the
+    components that leave the box [lo, hi] removed. Returns whether
+    H(q, theta) must still be checked against margin H0: always for a
+    nonzero update, unless the first ``psd`` parameters scale positive
+    semidefinite terms of H and each is above margin times its nominal
+    theta0 (then H dominates;
+    :attr:`~chop_drake.systems.arms.lumped.LumpedParameters.
+    inertia_scales`)."""
+    m = theta.shape[0]
+    for i in range(m):
+        out[i] = 0.0
+    empty = True
+    for i in range(m):
+        for j in range(m):
+            if A_stack[i, j] != 0.0:
+                empty = False
+    if not empty and dead_zone > 0.0:
+        res = tt
+        for i in range(m):
+            xi = theta[i] / scale[i]
+            res -= 2.0 * xi * c_stack[i]
+            for j in range(m):
+                res += xi * A_stack[i, j] * theta[j] / scale[j]
+        empty = res < dead_zone * dead_zone * tt
+    if not empty:
+        gauss_newton_rate(Yf0, r0, A_stack, c_stack, theta, scale, xi0,
+                          prior, gain, reg, out)
+    for i in range(m):
+        if ((theta[i] <= lo[i] and out[i] < 0.0)
+                or (theta[i] >= hi[i] and out[i] > 0.0)):
+            out[i] = 0.0
+    moves = False
+    for i in range(m):
+        if out[i] != 0.0:
+            moves = True
+    if not moves:
+        return False  # a zero update keeps H as it is
+    if psd == 0:
+        return True
+    for i in range(psd):
+        if not theta[i] > margin * theta0[i]:
+            return True
+    return False
+
+
+@njit
+def filter_rates(tau, tau_f, Yp, Yr, W, lam, out):
+    """The continuous filters' rates into out[:n + n m]: tau_f_dot =
+    (tau - tau_f) / lambda and W_dot = (lambda Yr - Yp - W) / lambda (W
+    = lambda Yr_f - Yp_f, row-major n x m)."""
+    n, m = Yp.shape
+    for i in range(n):
+        out[i] = (tau[i] - tau_f[i]) / lam
+        for j in range(m):
+            k = i * m + j
+            out[n + k] = (lam * Yr[i, j] - Yp[i, j] - W[k]) / lam
+
+
+@njit
 def dominates(H, H0, margin):
     """True when H - margin H0 is positive definite (Cholesky)."""
     n = H.shape[0]

@@ -107,6 +107,23 @@ def sigmoid_friction_slope(v, phi1, phi2, phi3):
 
 
 @njit
+def friction_basis_into(v, coeffs, eps, sigmoid, out):
+    """The functions of v that F is linear in, into out (k, n): v, s, s^2
+    with s = tanh(v / eps) (sign(v) at eps = 0) for coulomb_viscous, or v
+    and the sigmoid at phi1 = 1 (its shape phi2, phi3 from coeffs) with
+    ``sigmoid`` (:attr:`Friction.linear_rows`)."""
+    for i in range(v.shape[0]):
+        out[0, i] = v[i]
+        if sigmoid:
+            out[1, i] = sigmoid_friction(v[i], 1.0, coeffs[SHAPE_ROW, i],
+                                         coeffs[SHAPE_ROW + 1, i])
+        else:
+            s = np.tanh(v[i] / eps) if eps > 0.0 else np.sign(v[i])
+            out[1, i] = s
+            out[2, i] = s * s
+
+
+@njit
 def friction_into(v, coeffs, eps, out):
     """out = F(v) per joint; coeffs is (3, n), rows b, a, c, or (6, n),
     rows b, a, c, phi1, phi2, phi3 (see module)."""
@@ -166,14 +183,11 @@ class Friction:
         n) at the velocities v: v, s, s^2 (coulomb_viscous) or v, sig(v)
         (sigmoid), so that F(v) = sum over them of coefficient x function.
         """
-        v = np.asarray(v, dtype=float)
-        if self.kind == "sigmoid":
-            c = self.coeffs
-            return np.stack([v, np.array([
-                sigmoid_friction(v[i], 1.0, c[4, i], c[5, i])
-                for i in range(v.size)])])
-        s = np.tanh(v / self.epsilon) if self.epsilon > 0 else np.sign(v)
-        return np.stack([v, s, s * s])
+        v = np.ascontiguousarray(v, dtype=float)
+        out = np.empty((len(self.linear_rows), v.size))
+        friction_basis_into(v, self.coeffs, self.epsilon,
+                            self.kind == "sigmoid", out)
+        return out
 
     def __call__(self, v):
         """F(v) (n,), for float or AutoDiffXd/Expression entries."""

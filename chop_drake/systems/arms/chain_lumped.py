@@ -21,6 +21,7 @@ against the plant's own calls.
 import numpy as np
 
 from chop_drake.jit import njit
+from chop_drake.systems.arms.base import friction_basis_into
 from chop_drake.systems.arms.chain import (
     chain_rotations,
     chain_tables,
@@ -62,6 +63,34 @@ def chain_regressor(q, v, E, p, axis, mass, mc, Io, g, eps, Yp, Yr):
         for i in range(n):
             Yp[i, b] = col[i]
             Yr[i, b] = h[i] - (hp[i] - hm[i]) / (2.0 * eps)
+
+
+@njit
+def lumped_regressor(q, v, E, p, axis, mass, mc, Io, g, eps, rotor_diag,
+                     coeffs, friction_eps, sigmoid, Yp, Yr):
+    """The whole lumped regressor (:meth:`~chop_drake.systems.arms.lumped.
+    LumpedParameters.regressor`) in one call: the bodies' columns
+    (:func:`chain_regressor`), then a column per rotor (rotor_diag[r] * v,
+    the rotor's diagonal inertia times v), then per joint its friction
+    basis (:func:`~chop_drake.systems.arms.base.friction_basis_into`) on
+    that joint's row. Fills Yp and Yr (zeroed first)."""
+    n, size = Yp.shape
+    for i in range(n):
+        for k in range(size):
+            Yp[i, k] = 0.0
+            Yr[i, k] = 0.0
+    chain_regressor(q, v, E, p, axis, mass, mc, Io, g, eps, Yp, Yr)
+    k0 = mass.shape[0]
+    for r in range(rotor_diag.shape[0]):
+        for i in range(n):
+            Yp[i, k0 + r] = rotor_diag[r, i] * v[i]
+    k0 += rotor_diag.shape[0]
+    kb = 2 if sigmoid else 3
+    basis = np.empty((kb, n))
+    friction_basis_into(v, coeffs, friction_eps, sigmoid, basis)
+    for j in range(n):
+        for i in range(kb):
+            Yr[j, k0 + kb * j + i] = basis[i, j]
 
 
 class ChainParameters:
@@ -118,11 +147,13 @@ class ChainParameters:
         return (*self._kinematics, flat[:n], flat[n:4 * n].reshape(n, 3),
                 flat[4 * n:].reshape(n, 3, 3), self._gravity, reflected)
 
-    def body_columns(self, q, v, Yp, Yr, eps):
-        """Writes the lumped bodies' columns (the first ones) of the
-        regressor (:func:`chain_regressor`)."""
+    def regressor(self, q, v, eps, rotor_diag, friction, Yp, Yr):
+        """Writes the whole regressor (:func:`lumped_regressor`):
+        ``rotor_diag`` (rotors x n), ``friction`` the model's
+        :class:`~chop_drake.systems.arms.base.Friction`."""
         E, p, axis = self._kinematics
-        chain_regressor(np.ascontiguousarray(q, dtype=float),
-                        np.ascontiguousarray(v, dtype=float), E, p, axis,
-                        self.mass, self.mc, self.Io, self._gravity, eps, Yp,
-                        Yr)
+        lumped_regressor(np.ascontiguousarray(q, dtype=float),
+                         np.ascontiguousarray(v, dtype=float), E, p, axis,
+                         self.mass, self.mc, self.Io, self._gravity, eps,
+                         rotor_diag, friction.coeffs, friction.epsilon,
+                         friction.kind == "sigmoid", Yp, Yr)

@@ -129,6 +129,8 @@ class LumpedParameters:
             chain = ChainParameters(plant, model._joints, self._contexts,
                                     rotor_contexts, rest)
             self.chain = chain if chain.reason is None else None
+        self._rotor_diag = np.array(self._rotor_terms, dtype=float).reshape(
+            len(self.rotors), n)
         f = model.friction.coeffs[list(model.friction.linear_rows)]
         self.nominal = np.concatenate([
             np.ones(len(self.bodies) + len(self.rotors)), f.T.ravel()])
@@ -153,11 +155,11 @@ class LumpedParameters:
         v = np.asarray(v, dtype=float)
         qq, vq = (q, v) if m._identity else (m._Ti @ q, m._Ti @ v)
         # The chain needs the identity coordinates (chain_reason).
-        contexts = self._contexts
         if self.chain is not None:
-            self.chain.body_columns(q, v, Yp, Yr, eps)
-            contexts = ()
-        for k, ctx in enumerate(contexts):
+            self.chain.regressor(q, v, eps, self._rotor_diag, m.friction,
+                                 Yp, Yr)
+            return Yp, Yr
+        for k, ctx in enumerate(self._contexts):
             m.set_joint_positions(ctx, qq + eps * vq)
             Hp = m.joint_block(plant.CalcMassMatrix(ctx))
             m.set_joint_positions(ctx, qq - eps * vq)
