@@ -311,13 +311,9 @@ class ParameterEstimator(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._T is not None:
             return  # the discrete variant has no continuous state
-        Yp, Yr, _, _, theta, q, _, x = self._eval.Eval(context)
-        out = np.empty(x.size)
-        filter_rates(self._tau.Eval(context), x[self._sl["tau_f"]], Yp, Yr,
-                     x[self._sl["W"]], self._c.filter_time_constant, out)
-        out[self._sl["theta"]] = self._theta_rate(context, theta, q)
-        out /= self._unit
-        derivatives.SetFromVector(out)
+        filt, dtheta = self.rates(context)
+        derivatives.SetFromVector(
+            np.concatenate([filt, dtheta]) / self._unit)
 
     def Update(self, context, discrete_state):
         """One sample of the discrete variant at t_k: the equation of the
