@@ -180,6 +180,39 @@ def test_inertia_scales_above_the_margin_keep_h_dominant(name):
                    for q, H0 in H0s)
 
 
+def test_stack_info_follows_the_stack_between_and_at_records():
+    """In zoh every sample's update marks the stack changed to Drake; the
+    stack's normal equations stand until a record changes it. At times
+    just after records (every 0.1 s) and between them, the smallest
+    singular value on the port and A = sum (Y_j S)^T (Y_j S) are those
+    formed here from the stack itself."""
+    from chop_drake.controllers.adaptation.kernels import sigma_min
+    from chop_drake.diagram import build_diagram
+    from chop_drake.simulation import make_simulator
+
+    config = load_config(data=(
+        "duration: 1.0\nvariant: zoh\n"
+        "adaptation: {kind: concurrent_learning}"))
+    handles = build_diagram(config)
+    est = handles.controller.systems["estimator"]
+    simulator = make_simulator(handles, config)
+    simulator.Initialize()
+    root = simulator.get_mutable_context()
+    seen = set()
+    for t in (0.105, 0.155, 0.205, 0.405, 0.455, 0.905):
+        simulator.AdvanceTo(t)
+        context = est.GetMyContextFromRoot(root)
+        count, _, Y, _ = est._unpack_stack(context)
+        seen.add(count)
+        S = est._scale
+        A = sum((y * S).T @ (y * S) for y in Y)
+        np.testing.assert_allclose(est._info.Eval(context)[0], A,
+                                   rtol=1e-12, atol=1e-300)
+        assert est.GetOutputPort("stack_sigma_min").Eval(context)[0] == (
+            sigma_min(Y, S))
+    assert len(seen) >= 4  # the stack grew over the run
+
+
 def _closed_loop(variant, factor=2.0, change=1.0, duration=6.0):
     config = load_config(data=(
         f"duration: {duration}\nvariant: {variant}\n"

@@ -263,7 +263,7 @@ class ParameterEstimator(LeafSystem):
         return filt, self._theta_rate(context, theta, q)
 
     def _theta_rate(self, context, theta, q):
-        A_stack, c_stack, _, tt = self._info.Eval(context)
+        A_stack, c_stack, _, tt, _ = self._info.Eval(context)
         dtheta = np.empty(self._m)
         if theta_rate(A_stack, c_stack, tt, self._dead_zone, theta,
                       self._scale, self._xi0, self._c.prior == "load_factor",
@@ -275,7 +275,16 @@ class ParameterEstimator(LeafSystem):
 
     def CalcStackInfo(self, context, value):
         """sum Y_j^T Y_j and sum Y_j^T t_j over the stack (scaled), its
-        smallest singular value and sum t_j^T t_j."""
+        smallest singular value and sum t_j^T t_j, and the stack they were
+        formed from. Drake marks every discrete group of the system
+        changed at each of its discrete updates (the zoh variant's every
+        sample), while the stack changes only at its records: where this
+        context's last value was formed from the same stack, it stands
+        (12,000 SVDs in the zoh paper scenario where 1,200 are needed)."""
+        z = context.get_discrete_state(self._stack).value()
+        last = value.get_value()
+        if isinstance(last, tuple) and np.array_equal(last[4], z):
+            return
         _, _, Y, t = self._unpack_stack(context)
         S = self._scale
         A = np.zeros((self._m, self._m))
@@ -284,7 +293,8 @@ class ParameterEstimator(LeafSystem):
             Ys = Yj * S
             A += Ys.T @ Ys
             c += Ys.T @ tj
-        value.set_value((A, c, sigma_min(Y, S), float(np.sum(t * t))))
+        value.set_value((A, c, sigma_min(Y, S), float(np.sum(t * t)),
+                         z.copy()))
 
     def _keep_positive_definite(self, theta, out, q):
         """The update (inside the box) with the component that makes
