@@ -28,7 +28,8 @@ evaluation. Then:
 - peak RSS (resource.getrusage) and the machine (CPU model, cores, load).
 
 ``--adaptive`` runs only the adaptive CHOC against the nominal one, per
-shipped arm, the two simulators advanced in turn (:mod:`bench_adaptive`).
+shipped arm, continuous and zoh, the two simulators advanced in turn
+(:mod:`bench_adaptive`).
 ``--step-timing`` runs only the sampled step timed per sample
 (:mod:`step_timing`: the Panda at 1 ms, ``--step-duration`` s).
 ``--quick`` runs short scenarios only (well under a minute). ``--out FILE``
@@ -136,7 +137,9 @@ def main(args):
     if getattr(args, "adaptive", False):
         duration = 20.0 if quick else 120.0
         report["adaptive_ratio"] = [
-            bench_adaptive.adaptive_ratio(arm, duration)
+            {"variant": variant, **bench_adaptive.adaptive_ratio(
+                arm, duration, extra=f"variant: {variant}\n")}
+            for variant in bench_adaptive.VARIANTS
             for arm in bench_adaptive.ARMS]
         print("the adaptive CHOC's wall time against the nominal one's "
               "(default scenarios, interleaved):")

@@ -22,6 +22,7 @@ from chop_drake.diagram import build_diagram
 from chop_drake.simulation import make_simulator
 
 ARMS = ("scorbot", "planar2", "puma560")
+VARIANTS = ("continuous", "zoh")
 
 
 def _start(config):
@@ -74,7 +75,8 @@ def adaptive_ratio(arm, duration=120.0, chunk=2.0, extra=""):
 
 def print_rows(rows):
     for r in rows:
-        print(f"  {r['arm']:8s} {r['duration_s']:g} s: nominal "
+        print(f"  {r['arm']:8s} {r.get('variant', ''):10s} "
+              f"{r['duration_s']:g} s: nominal "
               f"{r['nominal_s']:.2f} s, adaptive {r['adaptive_s']:.2f} s, "
               f"ratio {r['ratio']:.2f} (median over chunks "
               f"{r['median_chunk_ratio']:.2f})")
