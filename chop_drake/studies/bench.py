@@ -144,6 +144,12 @@ def main(args):
         print("the adaptive CHOC's wall time against the nominal one's "
               "(default scenarios, interleaved):")
         bench_adaptive.print_rows(report["adaptive_ratio"])
+        report["estimator_us"] = {
+            arm: bench_adaptive.estimator_us(arm, 300 if quick else 2000)
+            for arm in (*bench_adaptive.ARMS, "panda")}
+        print("the estimator's CalcTimeDerivatives alone (us, best of 5): "
+              + ", ".join(f"{arm} {us:.1f}" for arm, us in
+                          report["estimator_us"].items()))
         report["machine_after"] = machine_info()
         return _write(report, out_path)
     baseline = getattr(args, "baseline", None)

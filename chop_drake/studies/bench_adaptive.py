@@ -10,6 +10,9 @@ swing slows both alike. The load change of the scenario is applied to both
 plants at its time, as :func:`chop_drake.simulation.simulate` does. The
 wall times are of ``AdvanceTo`` alone (the diagram's build and the
 simulator's initialization are left out, as in ``wall_time_s``).
+
+:func:`estimator_us` times the estimator's ``CalcTimeDerivatives`` alone,
+in its own context, its inputs fixed and its stack full.
 """
 
 import time
@@ -18,8 +21,12 @@ import numpy as np
 
 from chop_drake.analysis.windows import load_schedule
 from chop_drake.configuration import load_config
+from chop_drake.controllers.adaptation.config import AdaptationConfig
+from chop_drake.controllers.adaptation.estimator import ParameterEstimator
 from chop_drake.diagram import build_diagram
 from chop_drake.simulation import make_simulator
+from chop_drake.studies.bench_parts import _time_calls
+from chop_drake.systems.arms.registry import RobotConfig, make_model
 
 ARMS = ("scorbot", "planar2", "puma560")
 VARIANTS = ("continuous", "zoh")
@@ -71,6 +78,42 @@ def adaptive_ratio(arm, duration=120.0, chunk=2.0, extra=""):
             handles.plant.GetOutputPort("state").Eval(plant_context).tolist()
             for handles, _, plant_context in runs],
     }
+
+
+def estimator_us(arm, n=2000):
+    """us per ``CalcTimeDerivatives`` of the continuous
+    :class:`ParameterEstimator` of ``arm`` (best of 5 rounds of ``n``),
+    its ``state`` and ``tau`` fixed at seeded random values and its stack
+    filled by 25 records at random filter states; the state is nudged
+    every call so that no cache entry is reused."""
+    model = make_model(RobotConfig(name=arm))
+    est = ParameterEstimator(AdaptationConfig(kind="concurrent_learning"),
+                             model)
+    ctx = est.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    n_joints = model.n
+    est.GetInputPort("tau").FixValue(ctx, rng.uniform(-0.5, 0.5, n_joints))
+    for _ in range(25):
+        est.GetInputPort("state").FixValue(
+            ctx, rng.uniform(-0.5, 0.5, 2 * n_joints))
+        x = ctx.get_continuous_state_vector().CopyToVector()
+        ctx.SetContinuousState(
+            x + 1e-3 * rng.standard_normal(x.size))
+        update = est.AllocateDiscreteVariables()
+        est.CalcForcedDiscreteVariableUpdate(ctx, update)
+        ctx.SetDiscreteState(update)
+    x0 = ctx.get_continuous_state_vector().CopyToVector()
+    derivatives = est.AllocateTimeDerivatives()
+
+    def call(i):
+        ctx.SetContinuousState(x0 * (1.0 + 1e-9 * (i % 2)))
+        est.CalcTimeDerivatives(ctx, derivatives)
+
+    def nudge(i):
+        ctx.SetContinuousState(x0 * (1.0 + 1e-9 * (i % 2)))
+
+    _time_calls(call, 50, 1)  # warm: numba's cache loads
+    return _time_calls(call, n) - _time_calls(nudge, n)
 
 
 def print_rows(rows):

@@ -276,11 +276,9 @@ class ParameterEstimator(LeafSystem):
     def CalcStackInfo(self, context, value):
         """sum Y_j^T Y_j and sum Y_j^T t_j over the stack (scaled), its
         smallest singular value and sum t_j^T t_j, and the stack they were
-        formed from. Drake marks every discrete group of the system
-        changed at each of its discrete updates (the zoh variant's every
-        sample), while the stack changes only at its records: where this
-        context's last value was formed from the same stack, it stands
-        (12,000 SVDs in the zoh paper scenario where 1,200 are needed)."""
+        formed from. Drake marks every discrete group changed at each
+        discrete update (zoh: every sample), the stack changes only at its
+        records: a last value formed from the same stack stands."""
         z = context.get_discrete_state(self._stack).value()
         last = value.get_value()
         if isinstance(last, tuple) and np.array_equal(last[4], z):
