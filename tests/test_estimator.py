@@ -117,7 +117,7 @@ def test_theta_rate_dead_zone_box_and_positive_definite_flag():
         flag = theta_rate(A, c, tt, dz, theta, scale, theta / scale, False,
                           2.0, 1e-3, lo, hi, psd,
                           np.ones(m) if theta0 is None else theta0, 0.05,
-                          zero_Y, zero_r, out)
+                          out)
         return out, flag
 
     theta = true * 1.01

@@ -25,7 +25,7 @@ from chop_drake.controllers.adaptation.config import AdaptationConfig
 from chop_drake.controllers.adaptation.estimator import ParameterEstimator
 from chop_drake.diagram import build_diagram
 from chop_drake.simulation import make_simulator
-from chop_drake.studies.bench_parts import _time_calls
+from chop_drake.studies.bench_parts import time_calls
 from chop_drake.systems.arms.registry import RobotConfig, make_model
 
 ARMS = ("scorbot", "planar2", "puma560")
@@ -112,8 +112,8 @@ def estimator_us(arm, n=2000):
     def nudge(i):
         ctx.SetContinuousState(x0 * (1.0 + 1e-9 * (i % 2)))
 
-    _time_calls(call, 50, 1)  # warm: numba's cache loads
-    return _time_calls(call, n) - _time_calls(nudge, n)
+    time_calls(call, 50, 1)  # warm: numba's cache loads
+    return time_calls(call, n) - time_calls(nudge, n)
 
 
 def print_rows(rows):

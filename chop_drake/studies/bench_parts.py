@@ -17,7 +17,7 @@ from chop_drake.studies.bench_runs import (
 )
 
 
-def _time_calls(fn, n, repeat=5):
+def time_calls(fn, n, repeat=5):
     """Best-of-``repeat`` us per call of fn(i) over n calls."""
     best = float("inf")
     for r in range(repeat):
@@ -57,7 +57,7 @@ def microbenchmarks(n=300):
             ctx.SetContinuousState(x1)
             evaluate()
 
-        return _time_calls(call, n)
+        return time_calls(call, n)
 
     plant = ScorbotPlant(coulomb_epsilon=0.01)
     ctx = plant.CreateDefaultContext()
@@ -89,11 +89,11 @@ def microbenchmarks(n=300):
     ):
         ff.GetInputPort(name).FixValue(ctx, value)
     port = ff.GetInputPort("delta_ref_ddot")
-    fix_us = _time_calls(
+    fix_us = time_calls(
         lambda i: port.FixValue(ctx, qddr + 1e-12 * (i % 2)), n
     )
     tau_a = ff.GetOutputPort("tau_a")
-    out["feedforward.tau_a (incl. one FixValue)"] = _time_calls(
+    out["feedforward.tau_a (incl. one FixValue)"] = time_calls(
         lambda i: (
             port.FixValue(ctx, qddr + 1e-12 * (i % 2)), tau_a.Eval(ctx)
         ), n,
@@ -127,7 +127,7 @@ def microbenchmarks(n=300):
             for p in ports:
                 p.Eval(ctx)
 
-        out[label] = _time_calls(call, n)
+        out[label] = time_calls(call, n)
     diagram = build_diagram(config).diagram
     ctx = diagram.CreateDefaultContext()
     deriv = diagram.AllocateTimeDerivatives()
@@ -137,7 +137,7 @@ def microbenchmarks(n=300):
         diagram.CalcTimeDerivatives(ctx, deriv)
 
     out["whole diagram CalcTimeDerivatives (choc continuous)"] = (
-        _time_calls(whole, n)
+        time_calls(whole, n)
     )
     return out
 
@@ -265,7 +265,7 @@ def _dynamics_us(model, q, v, calls=500):
     """us per model.dynamics(q, v), q moving by 1e-6 rad per call (the
     plant caches its kinematics for an unchanged q), best of 5."""
     qs = q + 1e-6 * np.arange(calls)[:, None]
-    return _time_calls(lambda i: model.dynamics(qs[i % calls], v), calls)
+    return time_calls(lambda i: model.dynamics(qs[i % calls], v), calls)
 
 
 def _sample_us(law, calls):
@@ -285,13 +285,13 @@ def _sample_us(law, calls):
     state[state_offsets(n, law.num_weights)[7] + SC_PHASE] = 1.0
     inp = step.sensed_input(np.r_[law.q_init + 1e-3, np.full(n, 0.01)],
                             law.q_init, np.zeros(n), np.zeros(n))
-    one = _time_calls(lambda i: step.run(state, inp), calls)
+    one = time_calls(lambda i: step.run(state, inp), calls)
     if step.fused:
         return one, None
     if not step.chain:
         return None, one
     step.chain = False
-    sequenced = _time_calls(lambda i: step.run(state, inp), calls)
+    sequenced = time_calls(lambda i: step.run(state, inp), calls)
     step.chain = True
     return one, sequenced
 
@@ -337,7 +337,7 @@ def law_cost_by_joints(n_calls=2000):
             calls = max(n_calls // (1 if n < 10 else 50), 20)
             per = {}
             for learn in (True, False):
-                per[learn] = _time_calls(
+                per[learn] = time_calls(
                     lambda i, law=law, q=q, v=v, w=w, H=H, z=z, learn=learn:
                     law.evaluate(q, v, law.q_init, z, w, H=H, learn=learn),
                     calls)

@@ -127,7 +127,6 @@ class ParameterEstimator(LeafSystem):
         for name, k in names:
             self._sl[name] = slice(size, size + k)
             size += k
-        self._no_point, self._no_residual = np.zeros((n, m)), np.zeros(n)
         self._xi0 = self._theta0 / self._scale
         self._x0 = np.zeros(size)
         self._x0[self._sl["theta"]] = self._theta0
@@ -269,7 +268,7 @@ class ParameterEstimator(LeafSystem):
                       self._scale, self._xi0, self._c.prior == "load_factor",
                       self._c.gain, self._c.regularization, self._lo,
                       self._hi, self._psd, self._theta0, self._c.pd_margin,
-                      self._no_point, self._no_residual, dtheta):
+                      dtheta):
             dtheta = self._keep_positive_definite(theta, dtheta, q)
         return dtheta
 

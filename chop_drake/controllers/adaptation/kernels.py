@@ -61,11 +61,11 @@ def gauss_newton_rate(Yf, r, A_stack, c_stack, theta, scale, xi0, prior,
 
 @njit
 def theta_rate(A_stack, c_stack, tt, dead_zone, theta, scale, xi0, prior,
-               gain, reg, lo, hi, psd, theta0, margin, Yf0, r0, out):
+               gain, reg, lo, hi, psd, theta0, margin, out):
     """theta_hat_dot into ``out`` (m): zero while the stack is empty or in
     its dead zone (the stack's residual sum_j |t_j - Y_j theta|^2 = tt -
     2 xi^T c + xi^T A xi, xi = S^-1 theta, below dead_zone^2 tt), else
-    :func:`gauss_newton_rate` (Yf0, r0: a zero current point), with the
+    :func:`gauss_newton_rate` on the stack alone, with the
     components that leave the box [lo, hi] removed. Returns whether
     H(q, theta) must still be checked against margin H0: always for a
     nonzero update, unless the first ``psd`` parameters scale positive
@@ -89,9 +89,9 @@ def theta_rate(A_stack, c_stack, tt, dead_zone, theta, scale, xi0, prior,
             for j in range(m):
                 res += xi * A_stack[i, j] * theta[j] / scale[j]
         empty = res < dead_zone * dead_zone * tt
-    if not empty:
-        gauss_newton_rate(Yf0, r0, A_stack, c_stack, theta, scale, xi0,
-                          prior, gain, reg, out)
+    if not empty:  # no current point: a zero row
+        gauss_newton_rate(np.zeros((1, m)), np.zeros(1), A_stack, c_stack,
+                          theta, scale, xi0, prior, gain, reg, out)
     for i in range(m):
         if ((theta[i] <= lo[i] and out[i] < 0.0)
                 or (theta[i] >= hi[i] and out[i] > 0.0)):
