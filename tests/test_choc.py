@@ -133,8 +133,13 @@ def test_policy_is_the_saddle_point_of_the_hamiltonian(law):
     n = law.n
     w = law.riccati_weights() * RNG.uniform(0.8, 1.2, law.num_weights)
     G = law.input_gain(law.q_init + 0.1)
-    for _ in range(3):
-        Z = 1e-3 * RNG.normal(size=2 * n) * law.S * 30
+    dense = [1e-3 * RNG.normal(size=2 * n) * law.S * 30 for _ in range(3)]
+    # Z with one and two nonzero entries, as at the learner's states (the
+    # policy sums V_Z over Z's nonzero entries only).
+    sparse = [np.where(np.arange(2 * n) == n, dense[0], 0.0),
+              np.where(np.isin(np.arange(2 * n), (0, 2 * n - 1)), dense[1],
+                       0.0)]
+    for Z in dense + sparse:
         mu, d, _ = law.policy(Z, w, G)
         assert np.all(mu > law.vr - law.vs) and np.all(mu < law.vr + law.vs)
         Hs = _hamiltonian(law, Z, w, G, mu, d)

@@ -10,6 +10,7 @@ import pytest
 
 from chop_drake.configuration import load_config
 from chop_drake.controllers.choc.gauss_newton import accumulate_normal
+from chop_drake.controllers.choc.learning_kernels import cholesky_solve
 from chop_drake.controllers.choc.value import TANH_SERIES, tanh_small
 from chop_drake.diagram import make_law
 from chop_drake.systems.arms.registry import make_model
@@ -44,6 +45,30 @@ def test_sparse_normal_equations_are_the_outer_product():
     np.testing.assert_allclose(np.triu(N), np.triu(full), rtol=1e-15)
     assert not np.tril(N, -1).any()  # the upper triangle only
     np.testing.assert_allclose(rhs, -(0.7 - 0.2) * psi, rtol=1e-15)
+
+
+@pytest.mark.parametrize("upper", [False, True])
+def test_cholesky_solves_from_either_triangle(upper):
+    """The learner's Cholesky reads the normal matrix's upper triangle and
+    leaves it as it was (the LU fallback rebuilds the matrix from it); the
+    other triangle may hold anything."""
+    n = 30
+    X = RNG.standard_normal((n, n))
+    A = X @ X.T + n * np.eye(n)
+    b = RNG.standard_normal(n)
+    M = A.copy()
+    M[np.tril_indices(n, -1) if upper else np.triu_indices(n, 1)] = np.nan
+    x = b.copy()
+    assert cholesky_solve(M, x, n, True, upper)
+    np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12)
+    if upper:
+        np.testing.assert_array_equal(np.triu(M, 1), np.triu(A, 1))
+    # Not positive definite: False, and b untouched.
+    M = A.copy()
+    M[n - 1, n - 1] = -1.0
+    x = b.copy()
+    assert not cholesky_solve(M, x, n, True, upper)
+    np.testing.assert_array_equal(x, b)
 
 
 def test_series_tanh_is_libm_tanh_to_an_ulp():

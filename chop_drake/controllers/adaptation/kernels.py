@@ -52,7 +52,7 @@ def gauss_newton_rate(Yf, r, A_stack, c_stack, theta, scale, xi0, prior,
         A[i, i] += mu
         if prior:
             b[i] += mu * (k * xi0[i] - theta[i] / scale[i])
-    if not cholesky_solve(A, b, m, True):
+    if not cholesky_solve(A, b, m, True, False):
         for i in range(m):
             b[i] = 0.0
     for i in range(m):
@@ -132,7 +132,7 @@ def dominates(H, H0, margin):
         for j in range(n):
             A[i, j] = H[i, j] - margin * H0[i, j]
     b = np.zeros(n, dtype=H.dtype)
-    return cholesky_solve(A, b, n, True)
+    return cholesky_solve(A, b, n, True, False)
 
 
 def parameter_scales(theta0, n):

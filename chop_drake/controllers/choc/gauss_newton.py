@@ -20,10 +20,10 @@ from chop_drake.controllers.choc.learning_kernels import (
     weights_to_matrix,
 )
 from chop_drake.controllers.choc.value import residual_at
-from chop_drake.jit import njit
+from chop_drake.jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def accumulate_normal(psi, r, N, rhs, idx, vals):
     """N += psi psi^T (its upper triangle) and rhs -= psi r over the
     nonzero entries of psi only. At an extrapolation state Z has one or two
@@ -97,10 +97,10 @@ def learn_gauss_newton(w, P, G, cst, flags, Zx, AZx, colscale, PI, PJ, n,
         for i in range(nw):
             N[i, i] += reg
             diag[i] = N[i, i]
-            for j in range(i):
-                N[i, j] = N[j, i]  # Cholesky's lower triangle
         rhs = step.copy()
-        if not cholesky_solve(N, step, nw, True):
+        # Read from the upper triangle, which Cholesky keeps (no copy to
+        # the lower one, which read N column by column).
+        if not cholesky_solve(N, step, nw, True, True):
             # Cholesky overwrote the lower triangle and the diagonal only.
             for i in range(nw):
                 N[i, i] = diag[i]

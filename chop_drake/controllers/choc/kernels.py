@@ -148,9 +148,9 @@ def input_gain(H, cst, n, G):
         for i in range(n):
             col[i] = 1.0 if i == j else 0.0
         if j == 0:
-            cholesky_solve(L, col, n, True)
+            cholesky_solve(L, col, n, True, False)
         else:
-            cholesky_solve(L, col, n, False)
+            cholesky_solve(L, col, n, False, False)
         for i in range(n):
             G[i, j] = cst[C_CB * n + i] * col[i]
 

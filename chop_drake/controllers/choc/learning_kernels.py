@@ -62,11 +62,13 @@ def lu_solve(A, b, n):
 
 
 @njit_sums
-def cholesky_solve(A, b, n, factor):
+def cholesky_solve(A, b, n, factor, upper):
     """b <- A^-1 b for a symmetric positive definite A. With ``factor``, A
-    is first overwritten by its Cholesky factor L (lower triangle), which a
-    later call with factor=False reuses. Returns False (b untouched) when A
-    is not positive definite."""
+    is first overwritten by its Cholesky factor L (lower triangle and
+    diagonal), which a later call with factor=False reuses. ``upper``: A
+    is read from its upper triangle, which is left as it was (the lower
+    one need not hold A). Returns False (b untouched) when A is not
+    positive definite."""
     if factor:
         for j in range(n):
             s = A[j, j]
@@ -77,7 +79,7 @@ def cholesky_solve(A, b, n, factor):
             d = math.sqrt(s)
             A[j, j] = d
             for i in range(j + 1, n):
-                s = A[i, j]
+                s = A[j, i] if upper else A[i, j]
                 for k in range(j):
                     s -= A[i, k] * A[j, k]
                 A[i, j] = s / d

@@ -109,10 +109,29 @@ def policy(z, P, G, cst, n, VZ, arg, mu, d, series):
     (eq 35) and d_hat = -G^T V_Z,psi / dden (eq 36). Fills VZ, arg, mu
     (nz) and d (n); ``series``: tanh as :func:`mu_of` takes it."""
     nz = 2 * n
+    # V_Z = 2 P z. An extrapolation state of the learner has one or two
+    # nonzero entries (196 states at n = 7): there V_Z sums over those
+    # alone. The sum, in the same order and precision (s is float64),
+    # skips only exact zeros, so its numbers are the full sum's.
+    m = 0
+    j1 = 0
+    j2 = 0
+    for j in range(nz):
+        if z[j] != 0.0:
+            if m == 0:
+                j1 = j
+            elif m == 1:
+                j2 = j
+            m += 1
     for i in range(nz):
         s = 0.0
-        for j in range(nz):
-            s += P[i, j] * z[j]
+        if m > 2:
+            for j in range(nz):
+                s += P[i, j] * z[j]
+        elif m > 0:
+            s += P[i, j1] * z[j1]
+            if m == 2:
+                s += P[i, j2] * z[j2]
         VZ[i] = 2.0 * s
     dd = cst[C_UNITS * n + S_DD]
     for i in range(n):
