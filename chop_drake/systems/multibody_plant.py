@@ -19,6 +19,7 @@ from pydrake.systems.framework import (
     DiagramBuilder,
     LeafSystem,
 )
+from pydrake.systems.primitives import MatrixGain
 
 from chop_drake.systems.arms.base import (
     Friction,
@@ -86,35 +87,6 @@ class _DeltaToJointTorque(LeafSystem):
         output.SetFromVector(u if self._map_identity else self._map @ u)
 
 
-class _JointToDeltaState(LeafSystem):
-    """[delta; delta_dot] = [T q; T v] from the plant state [q; v].
-
-    .. pydrake_system::
-
-        name: _JointToDeltaState
-        input_ports:
-        - x
-        output_ports:
-        - state
-    """
-
-    def __init__(self, T):
-        """
-        Args:
-            T: delta = T q (n x n).
-        """
-        super().__init__()
-        n = T.shape[0]
-        self._M = np.kron(np.eye(2), T)
-        self._x = self.DeclareVectorInputPort(name="x", size=2 * n)
-        self.DeclareVectorOutputPort(
-            name="state", size=2 * n, calc=self.CalcState
-        )
-
-    def CalcState(self, context, output):
-        output.SetFromVector(self._M @ self._x.Eval(context))
-
-
 class MultibodyArmPlant(Diagram):
     """An arm's MultibodyPlant with friction, in delta coordinates.
 
@@ -171,16 +143,20 @@ class MultibodyArmPlant(Diagram):
             self._friction, self.plant.MakeActuationMatrix(), T
         ))
         self._torque = torque
-        to_delta = builder.AddNamedSystem("to_delta", _JointToDeltaState(T))
         state = self.plant.get_state_output_port()
         builder.Connect(state, torque.GetInputPort("x"))
-        builder.Connect(state, to_delta.GetInputPort("x"))
+        if not np.array_equal(T, np.eye(n)):
+            # [delta; delta_dot] = [T q; T v], by Drake's own block.
+            to_delta = builder.AddNamedSystem(
+                "to_delta", MatrixGain(np.kron(np.eye(2), T)))
+            builder.Connect(state, to_delta.get_input_port())
+            state = to_delta.get_output_port()
         builder.Connect(
             torque.GetOutputPort("u"), self.plant.get_actuation_input_port()
         )
         builder.ExportInput(torque.GetInputPort("tau"), "tau")
         builder.ExportInput(torque.GetInputPort("tau_d"), "tau_d")
-        builder.ExportOutput(to_delta.GetOutputPort("state"), "state")
+        builder.ExportOutput(state, "state")
         builder.ExportOutput(scene_graph.get_query_output_port(), "query")
         builder.BuildInto(self)
 
