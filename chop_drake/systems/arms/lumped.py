@@ -1,7 +1,8 @@
 """A MultibodyPlant arm's inertial parameters: the nominal values the load
 change scales (:func:`nominal_parameters`, :func:`scale_parameters`) and
 the lumped parameters the adaptive CHOC estimates
-(:class:`LumpedParameters`)."""
+(:class:`LumpedParameters`, and the model's side of them,
+:class:`LumpedModel`)."""
 
 import numpy as np
 from pydrake.multibody.tree import (
@@ -202,3 +203,42 @@ class LumpedParameters:
         if self.chain is None:
             return None
         return self.chain.tables(theta[:nb], theta[nb:nb + nr])
+
+
+class LumpedModel:
+    """The adaptive CHOC's side of a MultibodyModel (a mixin): its lumped
+    parameters theta, read, set and as the regressor's columns."""
+
+    @property
+    def lumped(self):
+        """The :class:`LumpedParameters` of this arm (made on first use)."""
+        if getattr(self, "_lumped", None) is None:
+            self._lumped = LumpedParameters(self)
+            self._theta = self._lumped.nominal * np.concatenate([
+                np.full(len(self._lumped.bodies) + len(self._lumped.rotors),
+                        self.load_factor),
+                np.ones(self._lumped.size - len(self._lumped.bodies)
+                        - len(self._lumped.rotors))])
+        return self._lumped
+
+    @property
+    def parameters(self):
+        """The lumped parameters theta (:class:`LumpedParameters`)."""
+        self.lumped  # noqa: B018 (creates them)
+        return self._theta.copy()
+
+    def set_parameters(self, theta):
+        """Uses the lumped parameters theta from now on: as the chain's
+        tables, else written into the context (a call per body)."""
+        theta = np.array(theta, dtype=float)
+        lumped = self.lumped
+        if np.array_equal(theta, self._theta):
+            return
+        tables = lumped.apply(theta, None if lumped.chain else self.context)
+        self._theta = theta
+        self._chain = tables if tables is not None else (
+            "the parameters moved from the model's")
+
+    def regressor(self, q, v):
+        """(Yp, Yr): H v = Yp theta, -C^T v + G + F = Yr theta."""
+        return self.lumped.regressor(q, v)

@@ -53,13 +53,13 @@ from chop_drake.systems.arms.joints import (
     joint_vector,
 )
 from chop_drake.systems.arms.lumped import (
-    LumpedParameters,
+    LumpedModel,
     nominal_parameters,
     scale_parameters,
 )
 
 
-class MultibodyModel(RobotModel):
+class MultibodyModel(LumpedModel, RobotModel):
     """A URDF/SDF arm in MultibodyPlant, in controller coordinates.
 
     Args:
@@ -197,8 +197,8 @@ class MultibodyModel(RobotModel):
         # The parameters the model was built with (initial_mass_matrix).
         self._initial_context = self.context.Clone()
         # The chain kernels' constants, or why the plant's calls are used
-        # (None: not looked at yet).
-        self._chain = None
+        # (None: not looked at yet); the last H(q) (mass_matrix).
+        self._chain, self._mass_memo = None, (None, None, None)
 
     # -- the instance's rows of the plant's vectors -------------------------
     @property
@@ -292,10 +292,17 @@ class MultibodyModel(RobotModel):
 
     def mass_matrix(self, q, tables=None):
         if not isinstance(self._chain_tables(), str) or tables:
-            H = np.empty((self.n, self.n))
-            self._chain_call(q, np.zeros(self.n), H, np.empty(0),
-                             tables=tables)
-            return H
+            # The last H(q) is kept, with its tables (so their id stays
+            # theirs): the critic and the feedforward ask at the same q in
+            # each evaluation, and H does not depend on v.
+            q, tables = np.ascontiguousarray(q, float), tables or self._chain
+            key = (q.tobytes(), id(tables))
+            if key != self._mass_memo[0]:
+                H = np.empty((self.n, self.n))
+                self._chain_call(q, np.zeros(self.n), H, np.empty(0),
+                                 tables=tables)
+                self._mass_memo = (key, H, tables)
+            return self._mass_memo[1].copy()
         self._set(q)
         M = self.joint_block(self.plant.CalcMassMatrix(self.context))
         return M if self._identity else self._Ti.T @ M @ self._Ti
@@ -324,10 +331,10 @@ class MultibodyModel(RobotModel):
 
     def dynamics(self, q, v):
         if not isinstance(self._chain_tables(), str):
-            H, h = np.empty((self.n, self.n)), np.empty(self.n)
             q, v = (np.ascontiguousarray(x, dtype=float) for x in (q, v))
+            H, h = self.mass_matrix(q), np.empty(self.n)
             chain_model_dynamics(q, v, self._chain, self.friction.coeffs,
-                                 self.friction.epsilon, H, h)
+                                 self.friction.epsilon, np.empty((0, 0)), h)
             return H, h
         H = self.mass_matrix(q)
         self.set_joint_velocities(
@@ -362,37 +369,3 @@ class MultibodyModel(RobotModel):
 
     def scaled(self, factor):
         return self._rebuild(self.load_factor * factor)
-
-    @property
-    def lumped(self):
-        """The :class:`LumpedParameters` of this arm (made on first use)."""
-        if getattr(self, "_lumped", None) is None:
-            self._lumped = LumpedParameters(self)
-            self._theta = self._lumped.nominal * np.concatenate([
-                np.full(len(self._lumped.bodies) + len(self._lumped.rotors),
-                        self.load_factor),
-                np.ones(self._lumped.size - len(self._lumped.bodies)
-                        - len(self._lumped.rotors))])
-        return self._lumped
-
-    @property
-    def parameters(self):
-        """The lumped parameters theta (:class:`LumpedParameters`)."""
-        self.lumped  # noqa: B018 (creates them)
-        return self._theta.copy()
-
-    def set_parameters(self, theta):
-        """Uses the lumped parameters theta from now on: as the chain's
-        tables, else written into the context (a call per body)."""
-        theta = np.array(theta, dtype=float)
-        lumped = self.lumped
-        if np.array_equal(theta, self._theta):
-            return
-        tables = lumped.apply(theta, None if lumped.chain else self.context)
-        self._theta = theta
-        self._chain = tables if tables is not None else (
-            "the parameters moved from the model's")
-
-    def regressor(self, q, v):
-        """(Yp, Yr): H v = Yp theta, -C^T v + G + F = Yr theta."""
-        return self.lumped.regressor(q, v)
