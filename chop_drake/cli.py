@@ -35,6 +35,7 @@ the run up to ``t_stop``.
 """
 
 import argparse
+import os
 import signal
 import sys
 
@@ -68,6 +69,7 @@ EXIT_OK = 0
 EXIT_STOPPED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_PIPE = 141  # 128 + SIGPIPE, as a shell reports a closed pipe
 
 
 def _exit_code(status):
@@ -359,6 +361,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("chop-drake: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # stdout's reader went away (``chop-drake simulate ... | head``):
+        # what the command wrote to disk stands. Python's own recipe: no
+        # second error when the interpreter flushes stdout at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
 
 
 if __name__ == "__main__":

@@ -495,6 +495,25 @@ def test_cli_missing_file(tmp_path, capsys):
     assert "cannot read" in capsys.readouterr().err
 
 
+def test_cli_stdout_closed_by_its_reader_keeps_the_run(tmp_path):
+    """``chop-drake simulate ... | head -1``: the reader leaves before the
+    summary is printed; the run is on disk, no traceback, exit 141."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("{}")
+    proc = subprocess.Popen(
+        [sys.executable, "-W", "ignore", "-m", "chop_drake.cli", "simulate",
+         str(cfg), "--out", str(tmp_path / "out"), "--duration", "0.05",
+         "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
+    proc.stdout.close()  # before the run prints a line
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert (tmp_path / "out" / "metrics.json").is_file()
+
+
 @pytest.mark.parametrize("text", ["\x00\xff garbage", "- [1, 2]",
                                   "choc: {rho: 1.0e-300}"])
 def test_cli_subprocess_exit_code_2_without_traceback(tmp_path, text):
