@@ -54,6 +54,7 @@ from chop_drake.controllers.adaptation.kernels import (
     filter_rates,
     parameter_scales,
     sigma_min,
+    sigma_mins,
     theta_rate,
 )
 
@@ -368,15 +369,14 @@ class ParameterEstimator(LeafSystem):
             rows.append(Yf.copy())
             taus.append(tau_f.copy())
         else:
-            trial = np.array(rows)
-            best, best_i = sigma_min(trial, self._scale), -1
+            # The stack as it is, then with each point replaced by Yf.
+            trials = np.repeat(np.array(rows)[None], P + 1, axis=0)
+            trials[np.arange(1, P + 1), np.arange(P)] = Yf
+            sig = sigma_mins(trials, self._scale)
+            best, best_i = sig[0], -1
             for i in range(P):
-                kept = trial[i].copy()
-                trial[i] = Yf
-                s = sigma_min(trial, self._scale)
-                trial[i] = kept
-                if s > best:
-                    best, best_i = s, i
+                if sig[i + 1] > best:
+                    best, best_i = sig[i + 1], i
             if best_i >= 0:
                 rows[best_i], taus[best_i] = Yf.copy(), tau_f.copy()
         z = np.zeros(3 + P * (n * m + n))

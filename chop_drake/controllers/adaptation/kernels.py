@@ -149,7 +149,16 @@ def sigma_min(Y, scale):
     """Smallest singular value of the stacked, scaled, normalized rows."""
     if len(Y) == 0:
         return 0.0
-    rows = (np.asarray(Y) * scale).reshape(-1, scale.size)
-    rows = rows / (1.0 + np.linalg.norm(rows, axis=1, keepdims=True))
-    s = np.linalg.svd(rows, compute_uv=False)
-    return float(s[-1]) if rows.shape[0] >= rows.shape[1] else 0.0
+    return float(sigma_mins(np.asarray(Y)[None], scale)[0])
+
+
+def sigma_mins(stacks, scale):
+    """:func:`sigma_min` of each stack of ``stacks`` (k stacks of the same
+    count of points), in one batched SVD: LAPACK runs on each matrix as it
+    does alone, so each value is the one stack's."""
+    k = len(stacks)
+    rows = (np.asarray(stacks) * scale).reshape(k, -1, scale.size)
+    rows = rows / (1.0 + np.linalg.norm(rows, axis=-1, keepdims=True))
+    if rows.shape[1] < rows.shape[2]:
+        return np.zeros(k)
+    return np.linalg.svd(rows, compute_uv=False)[:, -1]
