@@ -36,6 +36,7 @@ the run up to ``t_stop``.
 
 import argparse
 import os
+import select
 import signal
 import sys
 
@@ -354,7 +355,11 @@ def main(argv=None):
     parser = make_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        # A pipe's buffered stdout is written here, inside the try, not
+        # at the interpreter's exit (where a closed pipe cannot be caught).
+        sys.stdout.flush()
+        return code
     except (ConfigError, OutputExistsError) as e:
         print(f"chop-drake: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -362,11 +367,24 @@ def main(argv=None):
         print("chop-drake: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
+        if not _stdout_closed():
+            raise  # another pipe than stdout: not ours to hide
         # stdout's reader went away (``chop-drake simulate ... | head``):
         # what the command wrote to disk stands. Python's own recipe: no
         # second error when the interpreter flushes stdout at exit.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_PIPE
+
+
+def _stdout_closed():
+    """Whether stdout is a pipe whose reader has gone (poll's POLLERR on
+    its write end); True where that cannot be asked."""
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poll.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return True
 
 
 if __name__ == "__main__":

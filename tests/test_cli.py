@@ -497,15 +497,17 @@ def test_cli_missing_file(tmp_path, capsys):
 
 def test_cli_stdout_closed_by_its_reader_keeps_the_run(tmp_path):
     """``chop-drake simulate ... | head -1``: the reader leaves before the
-    summary is printed; the run is on disk, no traceback, exit 141."""
+    summary is printed; the run is on disk, no traceback, exit 141. With
+    stdout buffered, as in a shell (not PYTHONUNBUFFERED)."""
     cfg = tmp_path / "c.yaml"
     cfg.write_text("{}")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     proc = subprocess.Popen(
         [sys.executable, "-W", "ignore", "-m", "chop_drake.cli", "simulate",
          str(cfg), "--out", str(tmp_path / "out"), "--duration", "0.05",
          "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ, PYTHONPATH=str(REPO)),
+        env=dict(env, PYTHONPATH=str(REPO)),
     )
     proc.stdout.close()  # before the run prints a line
     err = proc.stderr.read()

@@ -111,8 +111,10 @@ def policy(z, P, G, cst, n, VZ, arg, mu, d, series):
     nz = 2 * n
     # V_Z = 2 P z. An extrapolation state of the learner has one or two
     # nonzero entries (196 states at n = 7): there V_Z sums over those
-    # alone. The sum, in the same order and precision (s is float64),
-    # skips only exact zeros, so its numbers are the full sum's.
+    # alone. The sum keeps its order and its accumulator's type and skips
+    # only products with an exact zero, so for a finite P its numbers are
+    # the full sum's (a non-finite P no longer turns VZ into NaN here;
+    # the Bellman residual's w . psi still does).
     m = 0
     j1 = 0
     j2 = 0

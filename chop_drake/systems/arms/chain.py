@@ -166,7 +166,7 @@ def chain_model_dynamics(q, v, tables, fcoef, feps, H, h):
             (:func:`chain_tables`).
         fcoef, feps: the friction's coefficients and smoothing
             (:func:`~chop_drake.systems.arms.base.friction_into`).
-        H, h: written (n x n, n).
+        H, h: written (n x n, n); a 0 x 0 H is skipped (h alone).
     """
     E, p, axis, mass, mc, Io, g, reflected = tables
     chain_dynamics(q, v, E, p, axis, mass, mc, Io, g, reflected, H, h)

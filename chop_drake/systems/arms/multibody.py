@@ -296,13 +296,13 @@ class MultibodyModel(LumpedModel, RobotModel):
             # theirs): the critic and the feedforward ask at the same q in
             # each evaluation, and H does not depend on v.
             q, tables = np.ascontiguousarray(q, float), tables or self._chain
-            key = (q.tobytes(), id(tables))
-            if key != self._mass_memo[0]:
+            key, memo = (q.tobytes(), id(tables)), self._mass_memo
+            if key != memo[0]:
                 H = np.empty((self.n, self.n))
                 self._chain_call(q, np.zeros(self.n), H, np.empty(0),
                                  tables=tables)
-                self._mass_memo = (key, H, tables)
-            return self._mass_memo[1].copy()
+                self._mass_memo = memo = (key, H, tables)
+            return memo[1].copy()
         self._set(q)
         M = self.joint_block(self.plant.CalcMassMatrix(self.context))
         return M if self._identity else self._Ti.T @ M @ self._Ti
