@@ -195,3 +195,19 @@ def test_moved_parameters_keep_the_chain():
     # A copy without the chain calls the plant, with theta written.
     np.testing.assert_allclose(model.without_chain().mass_matrix(q), H,
                                rtol=0, atol=1e-13 * np.abs(H).max())
+
+
+def test_the_kept_mass_matrix_is_a_copy_for_each_caller():
+    """MultibodyModel keeps the last H(q) (the critic and the feedforward
+    ask at the same q): a caller that writes into its H changes neither
+    the next call's nor dynamics()'s, and another q gets its own."""
+    model = make_model(load_config(data="robot: {name: puma560}").robot)
+    q = RNG.uniform(-1, 1, model.n)
+    H = model.mass_matrix(q)
+    expected = H.copy()
+    H[:] = np.nan
+    np.testing.assert_array_equal(model.mass_matrix(q), expected)
+    np.testing.assert_array_equal(
+        model.dynamics(q, np.ones(model.n))[0], expected)
+    assert not np.array_equal(model.mass_matrix(q + 0.1), expected)
+    np.testing.assert_array_equal(model.mass_matrix(q), expected)
